@@ -1,0 +1,68 @@
+"""How a station's TOML turns into device objects.
+
+A station file names each device by role and kind::
+
+    [devices]
+    robot = { kind = "ur_rtde", host = "192.168.1.10" }
+    flange_camera = { kind = "opencv", index = 0 }
+
+Each kind is a factory registered in the ``cell.devices`` entry-point group (``ur_rtde =
+"devices.ur.adapter:build"``). The factory gets a `BuildContext`, reads its parameters through
+``ctx.params`` (typed, so a bad value is reported with file, line and key), calls
+``ctx.params.finish()`` to reject unknown keys, and returns the device unconnected: the station calls
+``connect(timeout)`` later, so a tree can be validated and rendered with no hardware around.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from devices.base import Clock, Device
+from devices.params import Params
+
+
+@dataclass
+class BuildContext:
+    role: str                 # the name skills use for the device (``robot``, ``flange_camera``)
+    kind: str
+    params: Params            # the device's table, without ``kind``
+    clock: Clock
+    station_dir: Path         # relative paths in the device table are relative to this
+    world: Any = None         # the station's simulated world, when the device is simulated
+
+
+DeviceFactory = Callable[[BuildContext], Device]
+
+
+class World:
+    """A station's simulated world: one model shared by all its simulated devices.
+
+    Registered in the ``cell.worlds`` entry-point group and named by a station's ``[sim] world =
+    "..."``. With ``--sim`` every device of the station is built by `device()` instead of its real
+    factory; the station calls `step(now)` once per tick, before the tree is ticked, so the world and
+    every simulated device advance on the station clock and a seed fixes the whole run.
+    """
+
+    def device(self, ctx: BuildContext) -> Device:
+        raise NotImplementedError
+
+    def step(self, now: float) -> None:
+        raise NotImplementedError
+
+    def summary(self) -> dict[str, Any]:
+        """Ground truth for the end-of-run report (where every part is, true defects, ...)."""
+        return {}
+
+
+@dataclass
+class WorldContext:
+    params: Params            # the station's [sim] table, without ``world``
+    clock: Clock
+    seed: int
+    station_dir: Path
+
+
+WorldFactory = Callable[[WorldContext], World]

@@ -1,0 +1,1 @@
+"""Simulators: deterministic, stepped on the station clock, with state a test can check."""
