@@ -32,6 +32,14 @@ class BuildContext:
     clock: Clock
     station_dir: Path         # relative paths in the device table are relative to this
     world: Any = None         # the station's simulated world, when the device is simulated
+    # Another device of the same station by role (a vacuum gripper on the robot's tool I/O, say);
+    # the station builds it first and reports a dependency cycle as a config error.
+    lookup: Callable[[str], Device] | None = None
+
+    def device(self, role: str) -> Device:
+        if self.lookup is None:
+            raise LookupError(f"device '{self.role}' needs device '{role}', but no station is building it")
+        return self.lookup(role)
 
 
 DeviceFactory = Callable[[BuildContext], Device]

@@ -1,0 +1,117 @@
+"""Tree commands: `cell validate`, `cell tick`, `cell nodes`, `cell render`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from cell.cli.main import CommandSet
+from cell.clock import SimClock
+from cell.errors import CellError, SourceError, SourceErrors, error_lines
+from cell.tree.node import NodeError, TreeContext
+from cell.tree.registry import NodeRegistry
+from cell.tree.status import RUNNING, TickResult, status_name
+
+
+def register(cli: CommandSet) -> None:
+    p = cli.command("validate", "check tree files; one PATH:LINE: error: MESSAGE line per problem", cmd_validate,
+                    description="Check tree files against the registered nodes and their ports, without "
+                                "running them. A tree next to a station file (trees/NAME.xml + NAME.toml) is "
+                                "also checked against the station's device roles. Exit 0 when all are valid.")
+    p.add_argument("trees", nargs="+", metavar="TREE.xml")
+
+    p = cli.command("tick", "tick a tree's main tree on the simulated clock, without devices", cmd_tick,
+                    description="Tick the main tree on the simulated clock (MS per tick) until it stops "
+                                "RUNNING or N ticks pass, then print the result. This is how a tree is "
+                                "tried without any device.")
+    p.add_argument("tree", metavar="TREE.xml")
+    p.add_argument("--max-ticks", type=int, default=10000, metavar="N")
+    p.add_argument("--tick-ms", type=float, default=10.0, metavar="MS")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="initial root blackboard entry; JSON values (numbers, true/false, \"text\") are typed, "
+                        "anything else is a string")
+    p.add_argument("--tree-id", help="tick this <BehaviorTree> instead of the main one")
+    p.add_argument("--json", action="store_true", help="print {status, ticks, blackboard} as JSON")
+
+
+def _print_errors(exc: BaseException) -> None:
+    for line in error_lines(exc):
+        print(line, file=sys.stderr)
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from cell.station.trees import validate_tree_file
+
+    registry = NodeRegistry.default()
+    problems = 0
+    for path in args.trees:
+        try:
+            validate_tree_file(Path(path), registry)
+        except (SourceErrors, SourceError, CellError) as exc:
+            lines = error_lines(exc)
+            problems += len(lines)
+            for line in lines:
+                print(line)
+    if problems:
+        print(f"{problems} problem{'s' if problems != 1 else ''} in {len(args.trees)} file(s)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def parse_set(items: list[str]) -> dict[str, Any]:
+    values: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise CellError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            value = json.loads(text)
+            if isinstance(value, dict | list):
+                value = text
+        except ValueError:
+            value = text
+        values[key] = value
+    return values
+
+
+def cmd_tick(args: argparse.Namespace) -> int:
+    from cell.tree.loader import load_tree
+
+    if args.max_ticks < 1:
+        raise CellError("--max-ticks must be at least 1")
+    if not args.tick_ms > 0:
+        raise CellError("--tick-ms must be a positive number")
+    clock = SimClock(args.tick_ms / 1000.0)
+    context = TreeContext(clock=clock)
+    registry = NodeRegistry.default()
+    tree = load_tree(args.tree, registry, context, initial=parse_set(args.set), device_roles={},
+                     tree_id=args.tree_id)
+    status: TickResult = RUNNING
+    try:
+        for _ in range(args.max_ticks):
+            status = tree.tick()
+            if status is not RUNNING:
+                break
+            clock.advance()
+    except NodeError as exc:
+        tree.halt()
+        raise CellError(f"tick {tree.ticks + 1}: {exc}") from None
+    except Exception as exc:
+        from cell.tree.script import ScriptError
+
+        if isinstance(exc, ScriptError):
+            raise CellError(f"tick {tree.ticks + 1}: script error: {exc}") from None
+        raise
+    blackboard = tree.blackboard.to_json()
+    result = {"status": status_name(status), "ticks": tree.ticks, "blackboard": blackboard}
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"{result['status']} after {tree.ticks} ticks ({clock.now():.3f} s simulated)")
+        for key, value in blackboard.items():
+            print(f"  {key} = {json.dumps(value)}")
+    return 0

@@ -1,0 +1,505 @@
+"""From a loaded `TreeDocument` to a tree of py-trees behaviours, checked before anything runs.
+
+Three passes, every problem collected and reported as ``PATH:LINE: error: MESSAGE``:
+
+1. every ``<BehaviorTree>`` definition, element by element (as BT.CPP's ``VerifyXML``, plus port
+   checks): unknown node, child count, instance and model names, unknown attribute, missing required
+   port, a literal that does not convert to the port type, a script that does not parse, a device role
+   the station does not have or that does not provide the interface;
+2. instantiation of the main tree (BT.CPP ``recursivelyCreateSubtree``): SubTree recursion, duplicate
+   SubTree paths, SubTree model ports, blackboard scopes and remapping;
+3. data flow over the built tree: a ``{key}`` input that no port, script or initial value writes, and
+   a key used with two different types.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from cell.errors import SourceError, SourceErrors
+from cell.tree.blackboard import Blackboard
+from cell.tree.document import TreeDocument, model_name_problem, port_name_problem
+from cell.tree.node import Binding, Conditions, Node, NodeError, TreeContext
+from cell.tree.ports import REQUIRED, STR, Port, is_blackboard_pointer, strip_pointer
+from cell.tree.registry import NodeRegistry, NodeSpec
+from cell.tree.tree import Tree
+from cell.tree.xmlfile import Element
+
+MAX_DEPTH = 256          # BT.CPP kMaxNestingDepth
+EXPLICIT_TAGS = ("Action", "Condition", "Control", "Decorator")
+
+# A substitution replaces, at build time, the node at a path (fnmatch pattern on the BT.CPP path or on
+# the registration name) with another registered node type: how a scenario swaps a skill for a scripted
+# one without patching code (BT.CPP substitution rules).
+Substitutions = Mapping[str, str]
+
+
+@dataclass
+class BuildOptions:
+    context: TreeContext
+    initial: Mapping[str, Any] = field(default_factory=dict)      # root blackboard values before the first tick
+    device_roles: Mapping[str, type | None] | None = None         # station roles -> device class (None: not checked)
+    substitutions: Substitutions = field(default_factory=dict)
+    tree_id: str | None = None                                    # run this tree instead of the main one
+
+
+def _compile_script(text: str) -> Any:
+    from cell.tree.script import compile_script
+
+    return compile_script(text)
+
+
+def _script_error_type() -> type[Exception]:
+    from cell.tree.script import ScriptError
+
+    return ScriptError
+
+
+# ---------------------------------------------------------------------------------------------------------
+# pass 1: every definition, element by element
+# ---------------------------------------------------------------------------------------------------------
+def resolve_spec(element: Element, registry: NodeRegistry) -> tuple[str, NodeSpec | None, str | None]:
+    """(registration name, spec, problem) for a node element in compact or explicit form."""
+    if element.tag in EXPLICIT_TAGS:
+        node_id = element.get("ID")
+        if not node_id:
+            return element.tag, None, f"<{element.tag}> needs an ID attribute naming the node type"
+        name = node_id
+    elif element.tag == "SubTree":
+        return "SubTree", registry.get("SubTree"), None
+    else:
+        if element.get("ID") is not None:
+            return element.tag, None, f"<{element.tag}> takes no ID attribute (only <Action ID=...> and the like do)"
+        name = element.tag
+    spec = registry.get(name)
+    if spec is None:
+        problem = model_name_problem(name)
+        if problem:
+            return name, None, f"node type name: {problem}"
+        return name, None, f"unknown node '{name}'{registry.suggest(name)}"
+    return name, spec, None
+
+
+def check_definitions(doc: TreeDocument, registry: NodeRegistry,
+                      device_roles: Mapping[str, type | None] | None) -> list[SourceError]:
+    errors: list[SourceError] = []
+    for tree in doc.trees.values():
+        _check_element(tree.element.children[0], registry, device_roles, doc, errors, depth=1)
+    return errors
+
+
+def _check_element(element: Element, registry: NodeRegistry, device_roles: Mapping[str, type | None] | None,
+                   doc: TreeDocument, errors: list[SourceError], depth: int) -> None:
+    def err(message: str) -> None:
+        errors.append(SourceError(element.source, element.line, message))
+
+    if depth > MAX_DEPTH:
+        err(f"the tree is nested deeper than {MAX_DEPTH} levels")
+        return
+    name, spec, problem = resolve_spec(element, registry)
+    if problem:
+        err(problem)
+    instance = element.get("name")
+    if instance is not None and any((ord(c) < 32 and c not in "\t\n\r") or ord(c) == 127 for c in instance):
+        err(f"instance name {instance!r} contains a control character")
+    if spec is not None:
+        count = len(element.children)
+        if element.tag == "SubTree":
+            _check_subtree(element, doc, err)
+        else:
+            if count < spec.min_children or (spec.max_children is not None and count > spec.max_children):
+                err(f"{name} {_children_rule(spec)}, it has {count}")
+            _check_attributes(element, spec, device_roles, err)
+    for child in element.children:
+        _check_element(child, registry, device_roles, doc, errors, depth + 1)
+
+
+def _children_rule(spec: NodeSpec) -> str:
+    lo, hi = spec.min_children, spec.max_children
+    if hi == 0:
+        return "takes no children"
+    if hi == lo:
+        return f"needs exactly {lo} {'child' if lo == 1 else 'children'}"
+    if hi is None:
+        return f"needs at least {lo} {'child' if lo == 1 else 'children'}"
+    return f"needs {lo} to {hi} children"
+
+
+def _check_subtree(element: Element, doc: TreeDocument, err: Callable[[str], None]) -> None:
+    if element.children:
+        err("<SubTree> takes no children: the tree it instantiates is its child")
+    target = element.get("ID")
+    if not target:
+        err("<SubTree> needs an ID naming a <BehaviorTree>")
+        return
+    problem = model_name_problem(target)
+    if problem:
+        err(f"<SubTree ID>: {problem}")
+    elif target not in doc.trees:
+        err(f"<SubTree ID=\"{target}\">: no <BehaviorTree> with that ID (trees: {', '.join(doc.trees)})")
+    for attr, value in element.attrib.items():
+        if attr in Conditions.ATTRIBUTES:
+            _check_script(attr, value, err)
+        elif attr == "_autoremap":
+            if value.strip() not in ("true", "false", "1", "0", "True", "False", "TRUE", "FALSE"):
+                err(f"_autoremap: expected true or false, got {value!r}")
+        elif attr in ("ID", "name") or attr.startswith("_"):
+            continue
+        else:
+            problem = port_name_problem(attr)
+            if problem:
+                err(f"SubTree port: {problem}")
+
+
+def _check_script(attr: str, text: str, err: Callable[[str], None]) -> Any:
+    try:
+        return _compile_script(text)
+    except _script_error_type() as exc:
+        err(f"{attr}: script error: {exc}")
+        return None
+
+
+def _check_attributes(element: Element, spec: NodeSpec, device_roles: Mapping[str, type | None] | None,
+                      err: Callable[[str], None]) -> None:
+    ports = spec.ports
+    for attr, value in element.attrib.items():
+        if attr in ("name",) or (attr == "ID" and element.tag in EXPLICIT_TAGS):
+            continue
+        if attr in Conditions.ATTRIBUTES:
+            _check_script(attr, value, err)
+            continue
+        if attr.startswith("_"):
+            continue  # Groot2's own attributes (_uid, _fullpath, ...)
+        port = ports.by_name.get(attr)
+        if port is not None:
+            if is_blackboard_pointer(value) or value.strip() == "{=}":
+                key = strip_pointer(value) if value.strip() != "{=}" else attr
+                if not key:
+                    err(f"port '{attr}': empty blackboard key in {value!r}")
+            elif port.type.strong or port.type.name == "script":
+                try:
+                    port.type.parse(value)
+                except (ValueError, TypeError) as exc:
+                    err(f"port '{attr}' ({port.type.name}): {exc}")
+            continue
+        device = ports.device_by_name.get(attr)
+        if device is not None:
+            _check_device_role(spec, device.name, value.strip(), device.interface, device_roles, err)
+            continue
+        known = [p.name for p in ports.ports] + [d.name for d in ports.devices]
+        err(f"{spec.name} has no port '{attr}'" + (f" (ports: {', '.join(known)})" if known else " (it has no ports)"))
+    for port in ports.ports:
+        if port.required and port.name not in element.attrib:
+            err(f"{spec.name}: missing required port '{port.name}' ({port.type.name}: {port.description})")
+    for device in ports.devices:
+        if device.name not in element.attrib and not device.optional:
+            _check_device_role(spec, device.name, device.role, device.interface, device_roles, err)
+
+
+def _check_device_role(spec: NodeSpec, port: str, role: str, interface: type,
+                       device_roles: Mapping[str, type | None] | None, err: Callable[[str], None]) -> None:
+    if device_roles is None:
+        return
+    if role not in device_roles:
+        err(f"{spec.name}: device '{port}' names role '{role}', which the station does not have "
+            f"(roles: {', '.join(sorted(device_roles)) or 'none'})")
+        return
+    cls = device_roles[role]
+    if cls is not None and isinstance(cls, type) and not _provides(cls, interface):
+        err(f"{spec.name}: device '{port}': role '{role}' ({cls.__name__}) is not a {interface.__name__}")
+
+
+def _provides(cls: type, interface: type) -> bool:
+    if issubclass(cls, interface) if not _is_protocol(interface) else False:
+        return True
+    if _is_protocol(interface):
+        members = [m for m in dir(interface) if not m.startswith("_") and callable(getattr(interface, m, None))]
+        return all(callable(getattr(cls, m, None)) for m in members)
+    return False
+
+
+def _is_protocol(cls: type) -> bool:
+    return bool(getattr(cls, "_is_protocol", False))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# pass 2: instantiation
+# ---------------------------------------------------------------------------------------------------------
+class _Builder:
+    def __init__(self, doc: TreeDocument, registry: NodeRegistry, options: BuildOptions) -> None:
+        self.doc = doc
+        self.registry = registry
+        self.options = options
+        self.ctx = options.context
+        self.errors: list[SourceError] = []
+        self.nodes: list[Node] = []
+        self.subtree_paths: set[str] = set()
+        self.scopes: list[Blackboard] = []
+        self.ancestors: list[str] = []
+
+    def err(self, element: Element, message: str) -> None:
+        self.errors.append(SourceError(element.source, element.line, message))
+
+    def build(self, tree_id: str, root_scope: Blackboard) -> Node | None:
+        self.scopes.append(root_scope)
+        return self._subtree(tree_id, "", root_scope, None)
+
+    def _subtree(self, tree_id: str, prefix: str, scope: Blackboard, at: Element | None) -> Node | None:
+        if tree_id in self.ancestors:
+            chain = " -> ".join([*self.ancestors, tree_id])
+            element = at if at is not None else self.doc.trees[tree_id].element
+            self.err(element, f"SubTree recursion: {chain}")
+            return None
+        self.ancestors.append(tree_id)
+        try:
+            definition = self.doc.trees[tree_id]
+            return self._node(definition.element.children[0], prefix, scope, 1)
+        finally:
+            self.ancestors.pop()
+
+    def _node(self, element: Element, prefix: str, scope: Blackboard, depth: int) -> Node | None:
+        if depth > MAX_DEPTH:
+            self.err(element, f"the tree is nested deeper than {MAX_DEPTH} levels")
+            return None
+        name, spec, problem = resolve_spec(element, self.registry)
+        if spec is None:
+            self.err(element, problem or f"unknown node '{name}'")
+            return None
+        instance = element.get("name") or (element.get("ID") if element.tag == "SubTree" else name) or name
+        uid = len(self.nodes) + 1
+        path = prefix + instance
+        if element.get("name") is None:
+            path += f"::{uid}"
+        spec = self._substitute(spec, path)
+        node = spec.cls(instance)
+        node.registration_id = spec.name
+        node.uid = uid
+        node.path = path
+        node.source = element.source
+        node.line = element.line
+        node.ctx = self.ctx
+        node.scope = scope
+        node.attributes = dict(element.attrib)
+        self.nodes.append(node)
+        self._conditions(node, element)
+        if element.tag == "SubTree":
+            child = self._instantiate_subtree(node, element, prefix, scope)
+            if child is not None:
+                node.add_child(child)  # type: ignore[attr-defined]
+            return node
+        self._bind_ports(node, spec, element, scope)
+        self._bind_devices(node, spec, element)
+        for child_element in element.children:
+            child = self._node(child_element, prefix, scope, depth + 1)
+            if child is not None:
+                node.add_child(child)  # type: ignore[attr-defined]
+        return node
+
+    def _substitute(self, spec: NodeSpec, path: str) -> NodeSpec:
+        for pattern, replacement in self.options.substitutions.items():
+            if fnmatch.fnmatchcase(path, pattern) or fnmatch.fnmatchcase(spec.name, pattern):
+                other = self.registry.get(replacement)
+                if other is None:
+                    raise SourceErrors([SourceError("<substitution>", None,
+                                                    f"substitution {pattern!r}: unknown node '{replacement}'")])
+                return other
+        return spec
+
+    def _conditions(self, node: Node, element: Element) -> None:
+        cond: Conditions | None = None
+        for attr, slot in Conditions.ATTRIBUTES.items():
+            text = element.get(attr)
+            if text is None:
+                continue
+            script = _check_script(attr, text, lambda m: self.err(element, m))
+            if script is None:
+                continue
+            if cond is None:
+                cond = Conditions()
+            setattr(cond, slot, script)
+        node.conditions = cond
+
+    def _bind_ports(self, node: Node, spec: NodeSpec, element: Element, scope: Blackboard) -> None:
+        for port in spec.ports.ports:
+            raw = element.get(port.name)
+            binding: Binding | None = None
+            if raw is not None:
+                text = raw.strip()
+                if text == "{=}":
+                    text = "{" + port.name + "}"
+                if is_blackboard_pointer(text):
+                    key = strip_pointer(text)
+                    binding = Binding(port, scope, key=key)
+                    self._declare(node, element, scope, key, port)
+                else:
+                    try:
+                        value = port.type.parse(raw) if (port.type.strong or port.type.name == "script") else raw
+                    except (ValueError, TypeError) as exc:
+                        self.err(element, f"port '{port.name}' ({port.type.name}): {exc}")
+                        continue
+                    binding = Binding(port, scope, literal=value)
+            elif port.default is not REQUIRED:
+                default = port.default
+                if isinstance(default, str) and is_blackboard_pointer(default):
+                    key = strip_pointer(default)
+                    binding = Binding(port, scope, key=key)
+                    self._declare(node, element, scope, key, port)
+                elif port.reads:
+                    binding = Binding(port, scope, literal=default)
+            if binding is None:
+                continue
+            if port.reads:
+                node.inputs[port.name] = binding
+            if port.writes and not binding.is_literal:
+                node.outputs[port.name] = binding
+
+    def _declare(self, node: Node, element: Element, scope: Blackboard, key: str, port: Port) -> None:
+        problem = scope.declare(key, port.type)
+        if problem:
+            self.err(element, f"{node.registration_id} port '{port.name}': {problem}")
+
+    def _bind_devices(self, node: Node, spec: NodeSpec, element: Element) -> None:
+        devices = self.ctx.devices
+        for device in spec.ports.devices:
+            role = (element.get(device.name) or device.role).strip()
+            if role in devices:
+                node.device[device.name] = devices[role]
+            elif self.options.device_roles is not None and not device.optional:
+                self.err(element, f"{spec.name}: no device '{role}' in this station")
+
+    def _instantiate_subtree(self, node: Node, element: Element, prefix: str, scope: Blackboard) -> Node | None:
+        target = element.get("ID") or ""
+        if target not in self.doc.trees:
+            self.err(element, f"<SubTree ID=\"{target}\">: no <BehaviorTree> with that ID")
+            return None
+        node.subtree_id = target  # type: ignore[attr-defined]
+        autoremap = (element.get("_autoremap") or "false").strip() in ("true", "1", "True", "TRUE")
+        child_scope = Blackboard(scope, autoremap=autoremap, name=target)
+        self.scopes.append(child_scope)
+        remapping: dict[str, str] = {}
+        for attr, value in element.attrib.items():
+            if attr in ("ID", "name") or attr.startswith("_") or attr in Conditions.ATTRIBUTES:
+                continue
+            if port_name_problem(attr) is not None:
+                continue
+            remapping[attr] = "{" + attr + "}" if value.strip() == "{=}" else value
+        model = self.doc.subtree_models.get(target)
+        if model is not None:
+            for port_name, port in model.ports.items():
+                if port_name in remapping or autoremap:
+                    continue
+                if port.default is None:
+                    self.err(element, f"<SubTree ID=\"{target}\">: its model declares port '{port_name}' "
+                                      "with no default, and this SubTree does not remap it")
+                else:
+                    remapping[port_name] = port.default
+        for attr, value in remapping.items():
+            if is_blackboard_pointer(value):
+                child_scope.add_remapping(attr, strip_pointer(value))
+            else:
+                child_scope.set_local(attr, _literal(value))
+        subtree_path = prefix + (element.get("name") or f"{target}::{node.uid}")
+        if subtree_path in self.subtree_paths:
+            self.err(element, f"duplicate SubTree path '{subtree_path}': SubTree siblings need distinct names "
+                              "(or no name, for automatic ones)")
+            return None
+        self.subtree_paths.add(subtree_path)
+        return self._subtree(target, subtree_path + "/", child_scope, element)
+
+
+def _literal(text: str) -> Any:
+    """A SubTree literal port keeps its numeric type (BT.CPP 4.10: ints, then doubles, else text)."""
+    t = text
+    if t and "." not in t and "e" not in t and "E" not in t:
+        try:
+            return int(t, 10)
+        except ValueError:
+            pass
+    if t:
+        try:
+            value = float(t)
+            if t.strip().lower() not in ("nan", "inf", "-inf", "+inf", "infinity", "-infinity"):
+                return value
+        except ValueError:
+            pass
+    return text
+
+
+# ---------------------------------------------------------------------------------------------------------
+# pass 3: data flow
+# ---------------------------------------------------------------------------------------------------------
+def written_keys(node: Node) -> Iterable[str]:
+    """Keys a node writes besides its output ports: scripts and key-name ports."""
+    cond = node.conditions
+    if cond is not None:
+        for slot in ("on_success", "on_failure", "on_halted", "post", "failure_if", "success_if", "skip_if",
+                     "while_"):
+            script = getattr(cond, slot)
+            if script is not None:
+                yield from script.keys_written
+    code = node.inputs.get("code")
+    if code is not None and code.is_literal and hasattr(code.literal, "keys_written"):
+        yield from code.literal.keys_written
+    if node.registration_id == "SetBlackboard" or type(node).__name__ == "SetBlackboard":
+        raw = node.attributes.get("output_key")
+        if raw is not None:
+            yield strip_pointer(raw) if is_blackboard_pointer(raw) else raw.strip()
+
+
+def check_data_flow(nodes: list[Node]) -> list[SourceError]:
+    errors: list[SourceError] = []
+    written: set[tuple[int, str]] = set()
+    for node in nodes:
+        assert node.scope is not None
+        for binding in node.outputs.values():
+            assert binding.owner is not None
+            written.add((id(binding.owner), binding.owner_key))
+        for key in written_keys(node):
+            owner, k = node.scope.resolve(key)
+            written.add((id(owner), k))
+    for node in nodes:
+        for name, binding in node.inputs.items():
+            if binding.is_literal or binding.port.direction != "in":
+                continue
+            reader = binding.owner
+            assert reader is not None
+            if binding.owner_key in reader.values or (id(reader), binding.owner_key) in written:
+                continue
+            errors.append(SourceError(node.source, node.line,
+                                      f"{node.registration_id} port '{name}' reads {{{binding.key}}}, which no port "
+                                      "or script writes and no initial value sets"))
+    return errors
+
+
+# ---------------------------------------------------------------------------------------------------------
+def build_tree(doc: TreeDocument, registry: NodeRegistry, options: BuildOptions) -> Tree:
+    """Check and instantiate the main tree of `doc`; raise `SourceErrors` listing every problem."""
+    errors = check_definitions(doc, registry, options.device_roles)
+    if errors:
+        raise SourceErrors(errors)
+    tree_id = options.tree_id or doc.main_tree()
+    if tree_id not in doc.trees:
+        raise SourceErrors([SourceError(doc.path, None, f"no <BehaviorTree ID=\"{tree_id}\"> in the file")])
+    enums = dict(registry.enums)
+    enums.update(options.context.enums)
+    options.context.enums = enums
+    root_scope = Blackboard(name="", enums=enums)
+    root_scope.journal = []
+    for key, value in options.initial.items():
+        root_scope.set(key, value)
+    builder = _Builder(doc, registry, options)
+    root = builder.build(tree_id, root_scope)
+    if builder.errors or root is None:
+        raise SourceErrors(builder.errors)
+    flow = check_data_flow(builder.nodes)
+    if flow:
+        raise SourceErrors(flow)
+    root_scope.journal.clear()
+    return Tree(root=root, nodes=builder.nodes, blackboard=root_scope, scopes=builder.scopes, document=doc,
+                tree_id=tree_id, context=options.context)
+
+
+__all__ = ["STR", "BuildOptions", "NodeError", "build_tree", "check_data_flow", "check_definitions"]

@@ -1,0 +1,412 @@
+"""The node base classes: BehaviorTree.CPP's tick protocol on py-trees behaviours.
+
+Every node of a loaded tree is a `py_trees.behaviour.Behaviour`. Skills keep py-trees' lifecycle:
+``setup()`` once (connections; kept out of ``__init__`` so a tree can be built with no robot),
+``initialise()`` on each activation, ``update()`` polls and never blocks, ``terminate(new_status)``
+cancels what runs in the outside world. What BT.CPP adds, and py-trees lacks, lives here:
+
+- `execute_tick()` is BT.CPP's ``TreeNode::executeTick``: pre-conditions (``_failureIf``,
+  ``_successIf``, ``_skipIf``, ``_while``), the node's own tick, post-conditions (``_onSuccess``,
+  ``_onFailure``, ``_post``), SKIPPED. It is a plain call, not py-trees' generator, which is why a
+  loaded tree ticks faster than the same shape built from py-trees' composites.
+- `halt_node()` is ``haltNode``: stop a RUNNING node (``terminate(INVALID)``) then run ``_onHalted``.
+  ``terminate(INVALID)`` runs only for a node that was RUNNING (BT.CPP's ``onHalted``), never twice.
+- Halt order: before an asynchronous leaf (``ASYNC = True``: it starts something in the outside
+  world) is initialised, every reactive ancestor halts its *other* running branch, so the old
+  action's ``terminate`` runs before the new action starts (the race of BT.CPP issue #1031).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar
+
+from py_trees.behaviour import Behaviour
+
+from cell.tree.ports import STR, DevicePort, Port
+from cell.tree.status import FAILURE, IDLE, RUNNING, SKIPPED, SUCCESS, Status, TickResult
+from devices.base import Clock
+
+if TYPE_CHECKING:
+    from cell.tree.blackboard import Blackboard
+    from cell.tree.script import Script
+
+
+class NodeError(Exception):
+    """An error while ticking a node (BT.CPP's ``NodeExecutionError``): the tree stops with it."""
+
+    def __init__(self, node: Node | None, message: str) -> None:
+        self.node = node
+        self.message = message
+        where = f"{node.path} ({node.registration_id}" + (f", {node.source}:{node.line})" if node.line
+                                                          else ")") if node is not None else ""
+        super().__init__(f"{where}: {message}" if where else message)
+
+
+class PortError(NodeError):
+    """An input that cannot be read: no value on the blackboard, or one that does not convert."""
+
+
+@dataclass
+class TreeContext:
+    """What a tree's nodes share: the station clock, the devices by role, station services.
+
+    `services` carries application objects a skill may look up by name (``alarms``, ``records``,
+    ``station``, ``world``); the core does not know their types.
+    """
+
+    clock: Clock
+    devices: Mapping[str, Any] = field(default_factory=dict)
+    services: dict[str, Any] = field(default_factory=dict)
+    enums: dict[str, int] = field(default_factory=dict)
+
+    def service(self, name: str) -> Any:
+        try:
+            return self.services[name]
+        except KeyError:
+            raise NodeError(None, f"this tree runs without the '{name}' service (run it in a station)") from None
+
+
+class Binding:
+    """How one port of one node instance reaches its value: a literal, or a blackboard key."""
+
+    __slots__ = ("is_literal", "key", "literal", "owner", "owner_key", "port", "scope")
+
+    def __init__(self, port: Port, scope: Blackboard, *, literal: Any = None, key: str | None = None) -> None:
+        self.port = port
+        self.scope = scope
+        self.is_literal = key is None
+        self.literal = literal
+        self.key = key
+        self.owner: Blackboard | None = None
+        self.owner_key = ""
+        if key is not None:
+            self.owner, self.owner_key = scope.resolve(key)
+
+    def read(self, node: Node) -> Any:
+        if self.is_literal:
+            return self.literal
+        owner = self.owner
+        assert owner is not None
+        try:
+            value = owner.values[self.owner_key]
+        except KeyError:
+            raise PortError(node, f"input port '{self.port.name}': blackboard entry '{self.key}' "
+                                  "has no value") from None
+        ptype = self.port.type
+        if not ptype.strong:
+            return value
+        try:
+            if isinstance(value, str):
+                return value if ptype is STR else ptype.parse(value)
+            return ptype.coerce(value)
+        except (TypeError, ValueError) as exc:
+            raise PortError(node, f"input port '{self.port.name}' ({ptype.name}) from '{self.key}': "
+                                  f"{exc}") from None
+
+    def available(self) -> bool:
+        if self.is_literal:
+            return True
+        assert self.owner is not None
+        return self.owner_key in self.owner.values
+
+    def write(self, value: Any) -> None:
+        assert self.key is not None
+        self.scope.set(self.key, value)
+
+
+class Conditions:
+    """A node's pre/post-condition scripts (BT.CPP ``PreCond`` / ``PostCond``), compiled at load."""
+
+    __slots__ = ("failure_if", "on_failure", "on_halted", "on_success", "post", "skip_if", "success_if",
+                 "while_")
+
+    ATTRIBUTES: ClassVar[dict[str, str]] = {
+        "_failureIf": "failure_if", "_successIf": "success_if", "_skipIf": "skip_if", "_while": "while_",
+        "_onSuccess": "on_success", "_onFailure": "on_failure", "_onHalted": "on_halted", "_post": "post",
+    }
+
+    def __init__(self) -> None:
+        self.failure_if: Script | None = None
+        self.success_if: Script | None = None
+        self.skip_if: Script | None = None
+        self.while_: Script | None = None
+        self.on_success: Script | None = None
+        self.on_failure: Script | None = None
+        self.on_halted: Script | None = None
+        self.post: Script | None = None
+
+
+class Node(Behaviour):
+    """Base of every node in a loaded tree. Subclasses set the class attributes below."""
+
+    KIND: ClassVar[str] = "Action"                 # Action | Condition | Control | Decorator | SubTree
+    PORTS: ClassVar[tuple[Port, ...]] = ()
+    DEVICES: ClassVar[tuple[DevicePort, ...]] = ()
+    ASYNC: ClassVar[bool] = False                  # starts something outside the tree; may return RUNNING
+    MIN_CHILDREN: ClassVar[int] = 0
+    MAX_CHILDREN: ClassVar[int | None] = 0
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.registration_id = type(self).__name__
+        self.path = name
+        self.uid = 0
+        self.source = ""
+        self.line = 0
+        self.ctx: TreeContext = _NO_CONTEXT
+        self.scope: Blackboard | None = None
+        self.inputs: dict[str, Binding] = {}
+        self.outputs: dict[str, Binding] = {}
+        self.conditions: Conditions | None = None
+        self.device: dict[str, Any] = {}
+        self.attributes: dict[str, str] = {}
+        self.on_status: Callable[[Node, Status], None] | None = None
+
+    # -- ports ------------------------------------------------------------------------------------
+    def get_input(self, name: str) -> Any:
+        """The value of input port `name` (converted to its type); `PortError` when it has none."""
+        binding = self.inputs.get(name)
+        if binding is None:
+            raise PortError(self, f"input port '{name}' is not set and has no default")
+        return binding.read(self)
+
+    def has_input(self, name: str) -> bool:
+        binding = self.inputs.get(name)
+        return binding is not None and binding.available()
+
+    def set_output(self, name: str, value: Any) -> bool:
+        """Write output port `name`; False (and nothing written) when the port is not connected."""
+        binding = self.outputs.get(name)
+        if binding is None:
+            return False
+        binding.write(value)
+        return True
+
+    @property
+    def clock(self) -> Clock:
+        return self.ctx.clock
+
+    def update(self) -> Status:
+        """py-trees' poll of a leaf; controls and decorators use `tick_status` instead."""
+        raise NotImplementedError(f"{type(self).__name__} implements neither update() nor tick_status()")
+
+    # -- BT.CPP's tick protocol ----------------------------------------------------------------------
+    def execute_tick(self) -> TickResult:
+        cond = self.conditions
+        if cond is None:
+            result = self.tick_status()
+        else:
+            result = self._tick_with_conditions(cond)
+        if result is not SKIPPED and result is not self.status:
+            self._set_status(result)
+        return result
+
+    def tick_status(self) -> TickResult:
+        """The node's own tick (BT.CPP ``tick()``). Leaves: py-trees' initialise/update/terminate."""
+        if self.status is not RUNNING:
+            if self.ASYNC:
+                _halt_other_branches(self)
+            self.initialise()
+        try:
+            status = self.update()
+        except NodeError:
+            raise
+        except Exception as exc:
+            raise NodeError(self, f"{type(exc).__name__}: {exc}") from exc
+        if status is not RUNNING:
+            if status is not SUCCESS and status is not FAILURE:
+                raise NodeError(self, f"update() returned {status!r}; a leaf returns SUCCESS, FAILURE or RUNNING")
+            self.terminate(status)
+        return status
+
+    def _tick_with_conditions(self, cond: Conditions) -> TickResult:
+        scope = self.scope
+        assert scope is not None
+        result: TickResult | None = None
+        if self.status is IDLE:
+            if cond.failure_if is not None and cond.failure_if.run_bool(scope):
+                result = FAILURE
+            elif cond.success_if is not None and cond.success_if.run_bool(scope):
+                result = SUCCESS
+            elif (cond.skip_if is not None and cond.skip_if.run_bool(scope)) or (
+                    cond.while_ is not None and not cond.while_.run_bool(scope)):
+                result = SKIPPED
+        elif self.status is RUNNING and cond.while_ is not None and not cond.while_.run_bool(scope):
+            self.halt_node()
+            result = SKIPPED
+        if result is None:
+            result = self.tick_status()
+        if result is SUCCESS:
+            if cond.on_success is not None:
+                cond.on_success.run(scope)
+            if cond.post is not None:
+                cond.post.run(scope)
+        elif result is FAILURE:
+            if cond.on_failure is not None:
+                cond.on_failure.run(scope)
+            if cond.post is not None:
+                cond.post.run(scope)
+        return result
+
+    def halt_node(self) -> None:
+        """Stop this RUNNING node and its running descendants, then run its ``_onHalted`` script."""
+        self.halt()
+        cond = self.conditions
+        if cond is not None and cond.on_halted is not None:
+            assert self.scope is not None
+            cond.on_halted.run(self.scope)
+
+    def halt(self) -> None:
+        """BT.CPP ``halt()``: a leaf cancels its work through py-trees' ``terminate(INVALID)``."""
+        if self.status is RUNNING:
+            self.terminate(IDLE)
+        self.reset_status()
+
+    def reset_status(self) -> None:
+        if self.status is not IDLE:
+            self._set_status(IDLE)
+
+    def _set_status(self, status: Status) -> None:
+        self.status = status
+        hook = self.on_status
+        if hook is not None:
+            hook(self, status)
+
+    # -- py-trees compatibility -----------------------------------------------------------------------
+    def tick(self) -> Iterator[Behaviour]:
+        """py-trees' generator protocol, for code that drives behaviours with ``tick()``."""
+        self.execute_tick()
+        yield self
+
+    def tick_once(self) -> None:
+        self.execute_tick()
+
+    def stop(self, new_status: Status = IDLE) -> None:
+        if new_status is IDLE:
+            if self.status is RUNNING:
+                self.halt_node()
+            else:
+                self.reset_status()
+        else:
+            self.terminate(new_status)
+            self._set_status(new_status)
+
+    def __repr__(self) -> str:
+        return f"<{self.registration_id} {self.path!r} {self.status.name}>"
+
+
+class _NoClock:
+    simulated = True
+
+    def now(self) -> float:
+        raise NodeError(None, "this node was built without a clock")
+
+
+_NO_CONTEXT = TreeContext(clock=_NoClock())
+
+
+class Action(Node):
+    """A leaf that acts. Skills subclass this (or `Condition`) and implement py-trees' lifecycle."""
+
+    KIND = "Action"
+
+
+class Condition(Node):
+    """A leaf that only checks, never RUNNING, never changes the outside world."""
+
+    KIND = "Condition"
+
+
+class ControlNode(Node):
+    """A node with one or more children (BT.CPP ``ControlNode``)."""
+
+    KIND = "Control"
+    MIN_CHILDREN = 1
+    MAX_CHILDREN: ClassVar[int | None] = None
+    REACTIVE: ClassVar[bool] = False
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.running_child: int = -1
+
+    def add_child(self, child: Behaviour) -> None:
+        child.parent = self
+        self.children.append(child)
+
+    def tick_status(self) -> TickResult:
+        raise NotImplementedError
+
+    def halt(self) -> None:
+        self.reset_children()
+        self.reset_status()
+
+    def reset_children(self) -> None:
+        for child in self.children:
+            if child.status is RUNNING:
+                child.halt_node()  # type: ignore[attr-defined]
+            child.reset_status()  # type: ignore[attr-defined]
+
+    def halt_child(self, index: int) -> None:
+        child = self.children[index]
+        if child.status is RUNNING:
+            child.halt_node()  # type: ignore[attr-defined]
+        child.reset_status()  # type: ignore[attr-defined]
+
+    def halt_children(self, first: int = 0) -> None:
+        for i in range(first, len(self.children)):
+            self.halt_child(i)
+
+
+class DecoratorNode(Node):
+    """A node with exactly one child (BT.CPP ``DecoratorNode``)."""
+
+    KIND = "Decorator"
+    MIN_CHILDREN = 1
+    MAX_CHILDREN = 1
+
+    @property
+    def child(self) -> Node:
+        return self.children[0]  # type: ignore[return-value]
+
+    def add_child(self, child: Behaviour) -> None:
+        if self.children:
+            raise ValueError(f"decorator {self.name} already has a child")
+        child.parent = self
+        self.children.append(child)
+        self.decorated = child
+
+    def execute_tick(self) -> TickResult:
+        result = Node.execute_tick(self)
+        child = self.children[0]
+        if child.status is SUCCESS or child.status is FAILURE:
+            child.reset_status()  # type: ignore[attr-defined]
+        return result
+
+    def tick_status(self) -> TickResult:
+        raise NotImplementedError
+
+    def halt(self) -> None:
+        self.reset_child()
+        self.reset_status()
+
+    def reset_child(self) -> None:
+        child: Node = self.children[0]  # type: ignore[assignment]
+        if child.status is RUNNING:
+            child.halt_node()
+        child.reset_status()
+
+
+def _halt_other_branches(node: Node) -> None:
+    """Before `node` starts: each reactive ancestor halts its running child in another branch."""
+    child: Behaviour = node
+    parent = node.parent
+    while parent is not None:
+        if isinstance(parent, ControlNode) and parent.REACTIVE and parent.running_child >= 0:
+            running = parent.running_child
+            if parent.children[running] is not child:
+                parent.running_child = -1
+                parent.halt_child(running)
+        child = parent
+        parent = parent.parent
