@@ -44,6 +44,8 @@ class BuildOptions:
     device_roles: Mapping[str, type | None] | None = None         # station roles -> device class (None: not checked)
     substitutions: Substitutions = field(default_factory=dict)
     tree_id: str | None = None                                    # run this tree instead of the main one
+    check_flow: bool = True                                       # pass 3 (off for rendering a tree)
+    root_scope: Blackboard | None = None                          # share another tree's root blackboard
 
 
 def _compile_script(text: str) -> Any:
@@ -367,8 +369,7 @@ class _Builder:
             role = (element.get(device.name) or device.role).strip()
             if role in devices:
                 node.device[device.name] = devices[role]
-            elif self.options.device_roles is not None and not device.optional:
-                self.err(element, f"{spec.name}: no device '{role}' in this station")
+            # A role the station lacks was reported by pass 1; without devices (validation) nothing binds.
 
     def _instantiate_subtree(self, node: Node, element: Element, prefix: str, scope: Blackboard) -> Node | None:
         target = element.get("ID") or ""
@@ -486,15 +487,19 @@ def build_tree(doc: TreeDocument, registry: NodeRegistry, options: BuildOptions)
     enums = dict(registry.enums)
     enums.update(options.context.enums)
     options.context.enums = enums
-    root_scope = Blackboard(name="", enums=enums)
-    root_scope.journal = []
+    if options.root_scope is not None:
+        root_scope = options.root_scope
+    else:
+        root_scope = Blackboard(name="", enums=enums)
+        root_scope.journal = []
+    assert root_scope.journal is not None
     for key, value in options.initial.items():
         root_scope.set(key, value)
     builder = _Builder(doc, registry, options)
     root = builder.build(tree_id, root_scope)
     if builder.errors or root is None:
         raise SourceErrors(builder.errors)
-    flow = check_data_flow(builder.nodes)
+    flow = check_data_flow(builder.nodes) if options.check_flow else []
     if flow:
         raise SourceErrors(flow)
     root_scope.journal.clear()

@@ -48,6 +48,7 @@ class PortType:
     coerce: Callable[[Any], Any]
     strong: bool = True
     to_text: Callable[[Any], str] = str
+    model_type: str = ""         # the type Groot2 shows, when it differs from `name`
 
     def __str__(self) -> str:
         return self.name
@@ -238,7 +239,7 @@ class Port:
         return self.direction != "in"
 
     def default_text(self) -> str | None:
-        if self.default is REQUIRED:
+        if self.default is REQUIRED or self.default is None:
             return None
         if isinstance(self.default, str):
             return self.default

@@ -39,8 +39,8 @@ def _script_text(script: Any) -> str:
 
 
 SCRIPT = PortType("script", _compile, lambda v: v if hasattr(v, "run") else _compile(str(v)),
-                  to_text=_script_text)
-STATUS = PortType("NodeStatus", parse_status, lambda v: v if isinstance(v, str) is False else parse_status(v),
+                  to_text=_script_text, model_type="std::string")
+STATUS = PortType("BT::NodeStatus", parse_status, lambda v: v if isinstance(v, str) is False else parse_status(v),
                   to_text=lambda s: s.name if hasattr(s, "name") else str(s))
 MSEC = PortType("unsigned int", lambda s: _non_negative(INT.parse(s)), lambda v: _non_negative(INT.coerce(v)))
 

@@ -1,0 +1,47 @@
+"""`cell parts`: list or export the part records of a station."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from cell.cli.main import CommandSet
+from cell.errors import CellError
+
+
+def register(cli: CommandSet) -> None:
+    p = cli.command("parts", "list or export part records (SQLite)", cmd_parts,
+                    description="List the part records of a station database: one line per part, or CSV "
+                                "(--csv) or JSON (--json) for a spreadsheet or a script.")
+    p.add_argument("--db", metavar="PATH", help="the database file (default: STATION's under the data directory)")
+    p.add_argument("--station", metavar="STATION", help="the station whose default database to read")
+    p.add_argument("--sim", action="store_true", help="the station's simulated-run database")
+    p.add_argument("--csv", action="store_true", help="CSV on stdout")
+    p.add_argument("--json", action="store_true", help="JSON list on stdout")
+    p.add_argument("--status", choices=("done", "in_progress", "interrupted"), help="only parts in this state")
+
+
+def cmd_parts(args: argparse.Namespace) -> int:
+    from cell.records import default_db_path, read_all_parts, to_csv
+
+    if args.db:
+        path = args.db
+    elif args.station:
+        path = str(default_db_path(args.station, sim=args.sim))
+    else:
+        raise CellError("give --db PATH or --station NAME")
+    records = read_all_parts(path)
+    if args.status:
+        records = [r for r in records if r.status == args.status]
+    if args.csv:
+        sys.stdout.write(to_csv(records))
+    elif args.json:
+        print(json.dumps([r.to_json() for r in records]))
+    else:
+        for r in records:
+            reasons = ",".join(r.reasons or [])
+            print(f"{r.id}  {r.status:11}  {r.part_type or '-':12}  {r.verdict or '-':7}  "
+                  f"{r.destination or r.location or '-':14}  {reasons}")
+        print(f"{len(records)} part(s) in {path}", file=sys.stderr)
+    return 0

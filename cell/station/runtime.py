@@ -1,0 +1,194 @@
+"""A station at run time: its devices (real or simulated), its tree, the clock, and one tick.
+
+`Station.build` does everything that can fail before anything moves: read the config, build the
+world (``--sim``) and the devices, load and check the tree against the devices, run every skill's
+``setup()``. `tick` is one station tick: the simulated world advances to the clock's time, then the
+tree is ticked once. The daemon, ``cell run`` and the scenario runner all drive a station through
+this class, so they see the same behaviour.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cell.alarms import AlarmLog, EventLog
+from cell.clock import SimClock, WallClock
+from cell.errors import CellError, SourceError, SourceErrors
+from cell.station.config import StationConfig, load_station_config
+from cell.station.devices import build_devices, build_world
+from cell.tree.builder import BuildOptions, build_tree
+from cell.tree.document import load_document
+from cell.tree.node import NodeError, TreeContext
+from cell.tree.registry import NodeRegistry
+from cell.tree.status import FAILURE, RUNNING, TickResult
+from cell.tree.tree import Tree
+from devices.base import Device, DeviceFault
+from devices.factory import World
+
+log = logging.getLogger("cell.station")
+
+
+@dataclass
+class StationOptions:
+    sim: bool = False
+    seed: int | None = None
+    clock: SimClock | WallClock | None = None
+    sim_overrides: dict[str, Any] = field(default_factory=dict)   # extra [sim] parameters (--parts N, ...)
+    services: dict[str, Any] = field(default_factory=dict)        # application services (records, ...)
+    substitutions: dict[str, str] = field(default_factory=dict)
+    blackboard: dict[str, Any] = field(default_factory=dict)      # initial values on top of the station's
+
+
+class Station:
+    """One station, built and ready to tick."""
+
+    def __init__(self, config: StationConfig, registry: NodeRegistry, options: StationOptions) -> None:
+        self.config = config
+        self.registry = registry
+        self.options = options
+        step = 1.0 / config.tick_hz
+        self.clock = options.clock or (SimClock(step) if options.sim else WallClock(step))
+        self.alarms = AlarmLog(self.clock.now)
+        self.events = EventLog(self.clock.now)
+        self.world: World | None = None
+        self.devices: dict[str, Device] = {}
+        self.trees: dict[str, Tree] = {}
+        self.tree: Tree | None = None
+        self.last_result: TickResult | None = None
+        self.tick_count = 0
+        self.context = TreeContext(clock=self.clock, devices=self.devices, services={
+            "station": config, "alarms": self.alarms, "events": self.events, **options.services})
+
+    # -- building -------------------------------------------------------------------------------------
+    @classmethod
+    def open(cls, name_or_path: str | Path, *, registry: NodeRegistry | None = None,
+             options: StationOptions | None = None) -> Station:
+        config = load_station_config(name_or_path)
+        station = cls(config, registry or NodeRegistry.default(), options or StationOptions())
+        station.build()
+        return station
+
+    def build(self) -> None:
+        if self.options.sim:
+            self.world = build_world(self.config, self.clock, seed=self.options.seed,
+                                     overrides=self.options.sim_overrides)
+            self.context.services["world"] = self.world
+        self.devices.update(build_devices(self.config, self.clock, world=self.world))
+        self.tree = self.build_tree(None)
+
+    def build_tree(self, tree_id: str | None) -> Tree:
+        """The main tree (or another <BehaviorTree> of the station's file, sharing the root blackboard)."""
+        key = tree_id or ""
+        if key in self.trees:
+            return self.trees[key]
+        doc = load_document(self.config.tree_path)
+        initial = {**self.config.blackboard, **self.options.blackboard}
+        shared = self.tree.blackboard if self.tree is not None else None
+        tree = build_tree(doc, self.registry, BuildOptions(
+            context=self.context, initial=initial if shared is None else {},
+            device_roles={role: type(dev) for role, dev in self.devices.items()},
+            substitutions=self.options.substitutions, tree_id=tree_id, root_scope=shared))
+        try:
+            tree.setup()
+        except NodeError as exc:
+            node = exc.node
+            where = (node.source, node.line) if node is not None else (str(self.config.tree_path), None)
+            raise SourceErrors([SourceError(where[0], where[1], exc.message)]) from None
+        self.trees[key] = tree
+        return tree
+
+    def connect(self, timeout_s: float = 10.0) -> None:
+        """Connect every device (each bounded by `timeout_s`); the first failure is raised."""
+        seen: set[int] = set()
+        for role, device in self.devices.items():
+            if id(device) in seen:
+                continue
+            seen.add(id(device))
+            try:
+                device.connect(timeout_s)
+            except DeviceFault:
+                raise
+            except Exception as exc:
+                raise DeviceFault(role, f"connect failed: {type(exc).__name__}: {exc}", code="connect") from exc
+
+    def close(self) -> None:
+        for tree in self.trees.values():
+            try:
+                tree.halt()
+            except Exception as exc:  # a halt that fails must not keep devices open
+                log.error("halting %s failed: %s", tree.tree_id, exc)
+        seen: set[int] = set()
+        for device in self.devices.values():
+            if id(device) in seen:
+                continue
+            seen.add(id(device))
+            try:
+                device.close()
+            except Exception as exc:
+                log.error("closing %s failed: %s", getattr(device, "name", device), exc)
+
+    # -- running --------------------------------------------------------------------------------------
+    def step_world(self) -> None:
+        if self.world is not None:
+            self.world.step(self.clock.now())
+
+    def tick(self, tree: Tree | None = None) -> TickResult:
+        """One station tick: the world advances to now, then the tree ticks once. A skill that raises is
+        turned into an alarm and the tree is halted (the station never dies of one)."""
+        tree = tree or self.tree
+        assert tree is not None
+        self.step_world()
+        try:
+            result = tree.tick()
+        except (NodeError, DeviceFault, CellError) as exc:
+            self._tick_error(tree, exc)
+            result = FAILURE
+        except Exception as exc:
+            from cell.tree.script import ScriptError
+
+            if not isinstance(exc, ScriptError):
+                raise
+            self._tick_error(tree, exc)
+            result = FAILURE
+        self.tick_count += 1
+        self.last_result = result
+        return result
+
+    def _tick_error(self, tree: Tree, exc: Exception) -> None:
+        source = exc.node.path if isinstance(exc, NodeError) and exc.node is not None else "tree"
+        self.alarms.raise_alarm(source, str(exc), code="exception", alarm_class="abort")
+        self.events.log(source, f"tick raised: {exc}", "alarm")
+        try:
+            tree.halt()
+        except Exception as halt_exc:
+            self.alarms.raise_alarm("tree", f"halting after an error failed: {halt_exc}", code="halt_failed")
+
+    def advance(self) -> None:
+        self.clock.advance()
+
+    def run(self, *, until: Callable[[Station], bool] | None = None, max_ticks: int | None = None,
+            max_sim_s: float | None = None, on_tick: Callable[[Station], None] | None = None) -> TickResult:
+        """Tick until the tree stops RUNNING, `until(station)` is true, or a limit is reached."""
+        result: TickResult = RUNNING
+        start = self.clock.now()
+        ticks = 0
+        while True:
+            result = self.tick()
+            ticks += 1
+            if on_tick is not None:
+                on_tick(self)
+            if result is not RUNNING or (until is not None and until(self)):
+                break
+            if max_ticks is not None and ticks >= max_ticks:
+                break
+            if max_sim_s is not None and self.clock.now() - start >= max_sim_s:
+                break
+            self.advance()
+        return result
+
+    def summary(self) -> Mapping[str, Any]:
+        return self.world.summary() if self.world is not None else {}

@@ -1,0 +1,125 @@
+"""Robot motion skills: MoveTo and MoveHome.
+
+A motion never blocks a tick: ``initialise`` checks the target and starts the move, ``update`` polls
+its status, ``terminate`` (halted) stops the robot. The target is checked against the station's
+workspace box, the robot's reach and its joint limits before anything is commanded (`skills.targets`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+from cell.tree.ports import FLOAT, FLOATS, INT, DevicePort, InputPort, OutputPort, Port
+from cell.tree.skill import Skill
+from cell.tree.status import IDLE, RUNNING, SUCCESS, Status
+from devices.base import OpStatus
+from devices.geometry import Pose
+from devices.interfaces import Robot
+from skills.targets import JOINTS_REF, POSE_REF, NamedTarget, StationTargets, station_targets
+
+_SPEED_HELP = "speed: mm/s for a linear move, rad/s for a joint move; 0 = the station's [motion] default"
+_ACCEL_HELP = "acceleration: mm/s^2 or rad/s^2; 0 = the station's [motion] default"
+
+
+class MoveTo(Skill):
+    """Move the robot: linear to a tool `pose` (a pose, {key} or a name in [poses]), or joint-interpolated
+    to `joints` (a list or a name in [joints]). Fails with the reason, without moving, for a target outside
+    the workspace, unreachable, outside a joint limit, NaN or infinite."""
+
+    PORTS: ClassVar[tuple[Port, ...]] = (
+        InputPort("pose", POSE_REF, None, "tool pose x;y;z;rx;ry;rz (mm, rad), {key}, or a name in [poses]"),
+        InputPort("joints", JOINTS_REF, None, "joint position a;b;c;... (rad), {key}, or a name in [joints]"),
+        InputPort("offset", FLOATS, [], "dx;dy;dz in mm added to the pose (an approach above a part)"),
+        InputPort("speed", FLOAT, 0.0, _SPEED_HELP),
+        InputPort("accel", FLOAT, 0.0, _ACCEL_HELP),
+        InputPort("timeout_ms", INT, 60000, "fail if the move has not finished after this long"),
+        OutputPort("target", Pose, None, "the tool pose commanded (linear moves)"),
+    )
+    DEVICES = (DevicePort("robot", Robot, "the robot to move"),)
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.motion: OpStatus[None] | None = None
+        self.problem: str | None = None
+        self.deadline = 0.0
+        self.targets = StationTargets.empty()
+
+    def setup(self, **kwargs: Any) -> None:
+        self.targets = station_targets(self)
+
+    def initialise(self) -> None:
+        super().initialise()
+        self.motion = None
+        self.problem = None
+        robot: Robot = self.dev("robot")
+        standing = robot.fault()
+        if standing is not None:
+            self.problem = f"{standing.device}: {standing.reason}"
+            self.raise_alarm(standing.device, standing.reason, code=standing.code)
+            return
+        self.deadline = self.clock.now() + self.get_input("timeout_ms") / 1000.0
+        try:
+            self.motion = self.start(robot)
+        except (KeyError, ValueError) as exc:
+            self.problem = str(exc.args[0] if exc.args else exc)
+
+    def start(self, robot: Robot) -> OpStatus[None] | None:
+        pose_ref = self.get_input("pose")
+        joints_ref = self.get_input("joints")
+        if (pose_ref is None) == (joints_ref is None):
+            raise ValueError("give exactly one of 'pose' and 'joints'")
+        speed = self.get_input("speed")
+        accel = self.get_input("accel")
+        defaults = self.targets.motion
+        if pose_ref is not None:
+            pose = self.targets.pose(pose_ref)
+            offset = self.get_input("offset")
+            if offset:
+                if len(offset) != 3:
+                    raise ValueError(f"offset is dx;dy;dz (3 numbers), got {len(offset)}")
+                pose = pose.moved(*offset)
+            problem = self.targets.check_pose(robot, pose)
+            if problem:
+                raise ValueError(f"not moving: {problem}")
+            self.set_output("target", pose)
+            self.log(f"move linear to {pose}")
+            return robot.move_linear(pose, speed or defaults.linear_speed, accel or defaults.linear_accel)
+        joints = self.targets.joint_target(joints_ref)
+        problem = StationTargets.check_joints(robot, joints)
+        if problem:
+            raise ValueError(f"not moving: {problem}")
+        self.log(f"move joints to {';'.join(f'{j:.4f}' for j in joints)}")
+        return robot.move_joints(joints, speed or defaults.joint_speed, accel or defaults.joint_accel)
+
+    def update(self) -> Status:
+        if self.problem is not None:
+            return self.fail(self.problem)
+        motion = self.motion
+        assert motion is not None
+        if not motion.done:
+            if self.clock.now() > self.deadline:
+                self.dev("robot").stop()
+                return self.fail(f"move not finished after {self.get_input('timeout_ms')} ms")
+            return RUNNING
+        if motion.error is not None:
+            return self.fault(motion.error) if motion.error.code != "stopped" else self.fail(motion.error.reason)
+        return SUCCESS
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status is IDLE and self.motion is not None and not self.motion.done:
+            # Halted (Stop, Abort, a reactive condition, a Timeout): stop the robot now.
+            self.dev("robot").stop()
+            self.log("halted: robot stopped")
+
+
+class MoveHome(MoveTo):
+    """Move the robot to its home: the joint position named `joints` (default "home" in [joints])."""
+
+    PORTS = tuple(p if p.name != "joints" else InputPort(
+        "joints", JOINTS_REF, NamedTarget("home"), "joint position, {key}, or a name in [joints]")
+        for p in MoveTo.PORTS)
+
+
+def register(registry: Any) -> None:
+    for cls in (MoveTo, MoveHome):
+        registry.register(cls, origin="skills.motion")

@@ -1,0 +1,206 @@
+"""Motion targets and the checks every target passes before a robot is commanded.
+
+A target is a tool pose (``x;y;z;rx;ry;rz``, mm and rad), a joint position (``a;b;c;...``), or the
+name of one in the station file::
+
+    [poses]                       # tool poses in the robot base frame
+    photo = "400;-150;420;3.1416;0;0"
+    [joints]                      # joint positions, rad (mm for prismatic joints)
+    home = [0, -1.5708, 1.5708, -1.5708, -1.5708, 0]
+    [workspace]                   # every linear target must lie in this box (robot base frame, mm)
+    x = [-800, 800]
+    y = [-800, 800]
+    z = [0, 900]
+    [motion]                      # defaults for skills that do not say
+    linear_speed = 250.0          # mm/s
+    linear_accel = 1200.0         # mm/s^2
+    joint_speed = 1.0             # rad/s
+    joint_accel = 2.0             # rad/s^2
+
+Out of the workspace, NaN, infinite, unreachable or outside a joint limit: the skill fails with the
+reason and nothing moves.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from cell.tree.ports import FLOATS, PortType, parse_floats
+from devices.geometry import Pose
+from devices.interfaces import Robot
+from devices.params import Params
+
+
+@dataclass(frozen=True)
+class NamedTarget:
+    """A name to look up in the station's [poses] or [joints] table."""
+
+    name: str
+
+    def __str__(self) -> str:
+        return self.name
+
+
+def _parse_pose_ref(text: str) -> Pose | NamedTarget:
+    t = text.strip()
+    if ";" in t:
+        return Pose.parse(t)
+    if t.isidentifier():
+        return NamedTarget(t)
+    raise ValueError(f"expected a pose 'x;y;z;rx;ry;rz' (mm, rad) or the name of one in [poses], got {text!r}")
+
+
+def _coerce_pose_ref(value: Any) -> Pose | NamedTarget:
+    if isinstance(value, Pose | NamedTarget):
+        return value
+    if isinstance(value, list | tuple):
+        return Pose.from_seq([float(v) for v in value])
+    raise TypeError(f"expected a pose, got {value!r}")
+
+
+def _parse_joints_ref(text: str) -> list[float] | NamedTarget:
+    t = text.strip()
+    if t.isidentifier():
+        return NamedTarget(t)
+    return parse_floats(t)
+
+
+def _coerce_joints_ref(value: Any) -> list[float] | NamedTarget:
+    if isinstance(value, NamedTarget):
+        return value
+    return FLOATS.coerce(value)
+
+
+POSE_REF = PortType("Pose", _parse_pose_ref, _coerce_pose_ref, to_text=str)
+JOINTS_REF = PortType("std::vector<double>", _parse_joints_ref, _coerce_joints_ref,
+                      to_text=lambda v: str(v) if isinstance(v, NamedTarget) else ";".join(f"{x:g}" for x in v))
+
+
+@dataclass(frozen=True)
+class Box:
+    x: tuple[float, float]
+    y: tuple[float, float]
+    z: tuple[float, float]
+
+    def violation(self, pose: Pose) -> str | None:
+        for axis, (lo, hi) in (("x", self.x), ("y", self.y), ("z", self.z)):
+            v = getattr(pose, axis)
+            if not lo <= v <= hi:
+                return f"{axis}={v:.1f} mm is outside the workspace {axis} [{lo:g}, {hi:g}]"
+        return None
+
+
+@dataclass(frozen=True)
+class MotionDefaults:
+    linear_speed: float = 250.0
+    linear_accel: float = 1200.0
+    joint_speed: float = 1.0
+    joint_accel: float = 2.0
+
+
+@dataclass
+class StationTargets:
+    """The named targets, workspace and motion defaults of one station (or empty outside a station)."""
+
+    poses: dict[str, Pose]
+    joints: dict[str, list[float]]
+    workspace: Box | None
+    motion: MotionDefaults
+
+    @classmethod
+    def empty(cls) -> StationTargets:
+        return cls({}, {}, None, MotionDefaults())
+
+    @classmethod
+    def from_station(cls, station: Any) -> StationTargets:
+        if station is None:
+            return cls.empty()
+        poses: dict[str, Pose] = {}
+        table = station.table("poses")
+        for name in list(table.keys()):
+            value = table.raw(name)
+            try:
+                poses[name] = Pose.parse(value) if isinstance(value, str) else Pose.from_seq(
+                    table.get_floats(name))
+            except ValueError as exc:
+                raise table.error(name, str(exc)) from None
+        joints: dict[str, list[float]] = {}
+        jt = table_or_empty(station, "joints")
+        for name in list(jt.keys()):
+            joints[name] = jt.get_floats(name)
+        ws = table_or_empty(station, "workspace")
+        box = None
+        if ws.data:
+            def axis(key: str) -> tuple[float, float]:
+                lo, hi = ws.get_floats(key, length=2)
+                if lo >= hi:
+                    raise ws.error(key, f"expected [min, max] with min < max, got [{lo:g}, {hi:g}]")
+                return (lo, hi)
+            box = Box(axis("x"), axis("y"), axis("z"))
+            ws.finish()
+        mt = table_or_empty(station, "motion")
+        motion = MotionDefaults(
+            linear_speed=mt.get_float("linear_speed", 250.0, positive=True),
+            linear_accel=mt.get_float("linear_accel", 1200.0, positive=True),
+            joint_speed=mt.get_float("joint_speed", 1.0, positive=True),
+            joint_accel=mt.get_float("joint_accel", 2.0, positive=True),
+        )
+        mt.finish()
+        return cls(poses, joints, box, motion)
+
+    def pose(self, ref: Pose | NamedTarget) -> Pose:
+        if isinstance(ref, Pose):
+            return ref
+        if ref.name not in self.poses:
+            raise KeyError(f"no pose '{ref.name}' in the station's [poses] (poses: "
+                           f"{', '.join(sorted(self.poses)) or 'none'})")
+        return self.poses[ref.name]
+
+    def joint_target(self, ref: Sequence[float] | NamedTarget) -> list[float]:
+        if isinstance(ref, NamedTarget):
+            if ref.name not in self.joints:
+                raise KeyError(f"no joint position '{ref.name}' in the station's [joints] (names: "
+                               f"{', '.join(sorted(self.joints)) or 'none'})")
+            return list(self.joints[ref.name])
+        return list(ref)
+
+    def check_pose(self, robot: Robot, pose: Pose) -> str | None:
+        """Why `pose` must not be commanded, or None."""
+        if not pose.is_finite():
+            return f"target {pose} is not finite"
+        if self.workspace is not None:
+            problem = self.workspace.violation(pose)
+            if problem:
+                return problem
+        return robot.reach_error(pose)
+
+    @staticmethod
+    def check_joints(robot: Robot, joints: Sequence[float]) -> str | None:
+        if len(joints) != robot.joint_count():
+            return f"{len(joints)} joint values for a robot with {robot.joint_count()} joints"
+        if not all(math.isfinite(j) for j in joints):
+            return f"joint target {list(joints)} is not finite"
+        for i, (value, (lo, hi)) in enumerate(zip(joints, robot.joint_limits()), start=1):
+            if not lo <= value <= hi:
+                return f"joint {i} = {value:.4f} is outside its limits [{lo:.4f}, {hi:.4f}]"
+        return None
+
+
+def table_or_empty(station: Any, name: str) -> Params:
+    table = station.table(name)
+    return table if table is not None else Params({})
+
+
+def station_targets(node: Any) -> StationTargets:
+    """The station's targets, parsed once per station and shared by its skills."""
+    station = node.ctx.services.get("station")
+    if station is None:
+        return StationTargets.empty()
+    cached = station.extra.get("targets")
+    if cached is None:
+        cached = StationTargets.from_station(station)
+        station.extra["targets"] = cached
+    return cached
