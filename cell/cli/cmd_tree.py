@@ -36,6 +36,21 @@ def register(cli: CommandSet) -> None:
     p.add_argument("--tree-id", help="tick this <BehaviorTree> instead of the main one")
     p.add_argument("--json", action="store_true", help="print {status, ticks, blackboard} as JSON")
 
+    p = cli.command("nodes", "print the TreeNodesModel of every registered node (Groot2's palette)", cmd_nodes,
+                    description="Print a TreeNodesModel (BT.CPP v4 XML) of every built-in and registered skill "
+                                "with its ports, types, defaults and descriptions: load it in Groot2 to get the "
+                                "palette. --into FILE.xml refreshes the <TreeNodesModel> inside a tree file "
+                                "(registered skills plus the file's own SubTree models), keeping the rest.")
+    p.add_argument("--into", metavar="FILE.xml", help="refresh the model inside this tree file")
+    p.add_argument("--no-builtin", action="store_true", help="leave out BT.CPP's built-in nodes")
+
+    p = cli.command("render", "draw a tree: text in the terminal, or a .txt/.dot/.svg/.png file", cmd_render,
+                    description="Draw the main tree with its SubTrees expanded: as text, or as a Graphviz graph "
+                                "(svg/png need Graphviz's dot program).")
+    p.add_argument("tree", metavar="TREE.xml")
+    p.add_argument("-o", "--output", metavar="FILE", help="write FILE.txt, .dot, .svg or .png instead of printing")
+    p.add_argument("--tree-id", help="draw this <BehaviorTree> instead of the main one")
+
 
 def _print_errors(exc: BaseException) -> None:
     for line in error_lines(exc):
@@ -114,4 +129,32 @@ def cmd_tick(args: argparse.Namespace) -> int:
         print(f"{result['status']} after {tree.ticks} ticks ({clock.now():.3f} s simulated)")
         for key, value in blackboard.items():
             print(f"  {key} = {json.dumps(value)}")
+    return 0
+
+
+def cmd_nodes(args: argparse.Namespace) -> int:
+    from cell.tree.model import nodes_model_document, refresh_model_in_file
+
+    registry = NodeRegistry.default()
+    if args.into:
+        count = refresh_model_in_file(Path(args.into), registry)
+        print(f"{args.into}: TreeNodesModel refreshed ({count} skill models)")
+        return 0
+    sys.stdout.write(nodes_model_document(registry, include_builtin=not args.no_builtin))
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from cell.tree.builder import BuildOptions, build_tree
+    from cell.tree.document import load_document
+    from cell.tree.render import render_text, write_render
+
+    doc = load_document(args.tree)
+    tree = build_tree(doc, NodeRegistry.default(), BuildOptions(
+        context=TreeContext(clock=SimClock()), tree_id=args.tree_id, check_flow=False))
+    if args.output:
+        write_render(tree, Path(args.output))
+        print(f"wrote {args.output}")
+    else:
+        sys.stdout.write(render_text(tree))
     return 0

@@ -8,6 +8,7 @@ as input ports of type ``device:Interface`` whose default is the station role.
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Iterable
 from pathlib import Path
@@ -18,7 +19,7 @@ from cell.tree.document import load_document
 from cell.tree.registry import NodeRegistry, NodeSpec
 
 _DIRECTION_TAG = {"in": "input_port", "out": "output_port", "inout": "inout_port"}
-_MODEL_BLOCK = re.compile(r"[ \t]*<TreeNodesModel\b.*?(</TreeNodesModel>|/>)[ \t]*\n?", re.DOTALL)
+_MODEL_BLOCK = re.compile(r"[ \t]*<TreeNodesModel\b(?:[^>]*/>|[^>]*>.*?</TreeNodesModel>)[ \t]*\n?", re.DOTALL)
 
 
 def node_model_lines(spec: NodeSpec, indent: str = "        ") -> list[str]:
@@ -98,6 +99,13 @@ def refresh_model_in_file(path: Path, registry: NodeRegistry) -> int:
         if end < 0:
             raise CellError(f"{path}: no </root> to insert the TreeNodesModel before")
         text = text[:end] + new_block + text[end:]
-    path.write_text(text, encoding="utf-8")
-    load_document(path)  # what we wrote must load again
+    # Check what we are about to write loads, next to the file, then replace the file in one step.
+    staged = path.with_name(f".{path.name}.new")
+    staged.write_text(text, encoding="utf-8")
+    try:
+        load_document(staged)
+    except Exception:
+        staged.unlink(missing_ok=True)
+        raise
+    os.replace(staged, path)
     return len(specs)

@@ -17,7 +17,7 @@ _SHAPES = {"Control": "box", "Decorator": "hexagon", "Action": "ellipse", "Condi
 
 def _label(node: Node) -> str:
     kind = node.registration_id
-    title = node.name if node.name != kind else ""
+    title = node.attributes.get("name", "")
     if kind == "SubTree":
         kind = f"SubTree {getattr(node, 'subtree_id', '')}"
     attrs = [f"{k}={v}" for k, v in node.attributes.items()

@@ -1,0 +1,137 @@
+"""The tree commands as a user runs them: real subprocesses of the installed `cell` command."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def cell(*args: str, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "cell", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout)
+
+
+def write(tmp_path: Path, name: str, text: str) -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_tick_json_contract(tmp_path: Path) -> None:
+    tree = write(tmp_path, "t.xml", '<root BTCPP_format="4"><BehaviorTree ID="M"><Sequence>'
+                                    '<Script code="total := base + 1; label := name .. \'!\'"/><Sleep msec="30"/>'
+                                    '</Sequence></BehaviorTree></root>')
+    proc = cell("tick", str(tree), "--set", "base=41", "--set", "name=cell", "--tick-ms", "10", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["status"] == "SUCCESS" and out["ticks"] == 4
+    assert out["blackboard"]["total"] == 42 and out["blackboard"]["label"] == "cell!"
+    assert out["blackboard"]["base"] == 41 and out["blackboard"]["name"] == "cell"
+
+
+def test_tick_max_ticks_leaves_running(tmp_path: Path) -> None:
+    tree = write(tmp_path, "t.xml", '<root BTCPP_format="4"><BehaviorTree><Sleep msec="1000"/></BehaviorTree></root>')
+    out = json.loads(cell("tick", str(tree), "--max-ticks", "5", "--json").stdout)
+    assert out == {"status": "RUNNING", "ticks": 5, "blackboard": {}}
+
+
+def test_tick_script_error_exits_nonzero_with_json_error(tmp_path: Path) -> None:
+    tree = write(tmp_path, "t.xml", '<root BTCPP_format="4"><BehaviorTree><Script code="x := y + 1"/>'
+                                    '</BehaviorTree></root>')
+    proc = cell("tick", str(tree), "--json")
+    assert proc.returncode == 1
+    assert "error" in json.loads(proc.stdout)
+    assert proc.stderr.startswith("error: tick 1:")
+
+
+def test_validate_reports_every_problem_and_exit_code(tmp_path: Path) -> None:
+    good = write(tmp_path, "good.xml", '<root BTCPP_format="4"><BehaviorTree><AlwaysSuccess/></BehaviorTree></root>')
+    bad = write(tmp_path, "bad.xml", '<root BTCPP_format="4">\n<BehaviorTree>\n<Sequence>\n<Nope/>\n'
+                                     '<Sleep msec="x"/>\n</Sequence>\n</BehaviorTree>\n</root>\n')
+    assert cell("validate", str(good)).returncode == 0
+    proc = cell("validate", str(good), str(bad))
+    assert proc.returncode == 1
+    assert proc.stdout.splitlines() == [
+        f"{bad}:4: error: unknown node 'Nope'",
+        f"{bad}:5: error: port 'msec' (unsigned int): expected an integer, got 'x'",
+    ]
+
+
+def test_nodes_model_is_loadable_and_lists_skills(tmp_path: Path) -> None:
+    proc = cell("nodes")
+    assert proc.returncode == 0
+    model = write(tmp_path, "model.xml", proc.stdout)
+    text = model.read_text()
+    for node in ("Sequence", "RetryUntilSuccessful", "WaitForDigitalInput", "MoveTo", "Pick"):
+        assert f'ID="{node}"' in text
+    assert 'name="robot" type="device:Robot" default="robot"' in text
+    from xml.etree import ElementTree
+
+    root = ElementTree.fromstring(text)
+    assert root.tag == "root" and root.find("TreeNodesModel") is not None
+
+
+def test_nodes_into_refreshes_model_and_keeps_the_tree(tmp_path: Path) -> None:
+    tree = write(tmp_path, "t.xml", '<root BTCPP_format="4">\n  <BehaviorTree ID="M">\n    <MoveHome/>\n'
+                                    '  </BehaviorTree>\n  <TreeNodesModel>\n    <Action ID="Old"/>\n'
+                                    '  </TreeNodesModel>\n</root>\n')
+    assert cell("nodes", "--into", str(tree)).returncode == 0
+    text = tree.read_text()
+    assert 'ID="Old"' not in text and '<Action ID="MoveHome">' in text and "<MoveHome/>" in text
+    assert cell("validate", str(tree)).returncode == 0
+
+
+def test_render_text_and_dot(tmp_path: Path) -> None:
+    tree = write(tmp_path, "t.xml", '<root BTCPP_format="4" main_tree_to_execute="M"><BehaviorTree ID="M">'
+                                    '<Sequence name="top"><SubTree ID="S"/><AlwaysFailure/></Sequence></BehaviorTree>'
+                                    '<BehaviorTree ID="S"><Sleep msec="5"/></BehaviorTree></root>')
+    proc = cell("render", str(tree))
+    assert proc.returncode == 0
+    assert proc.stdout.splitlines() == ['Sequence "top"', "├── SubTree S", "│   └── Sleep  msec=5",
+                                        "└── AlwaysFailure"]
+    assert cell("render", str(tree), "-o", str(tmp_path / "t.dot")).returncode == 0
+    assert (tmp_path / "t.dot").read_text().startswith("digraph tree {")
+    proc = cell("render", str(tree), "-o", str(tmp_path / "t.svg"))
+    if shutil.which("dot"):
+        assert proc.returncode == 0 and (tmp_path / "t.svg").read_text().lstrip().startswith("<")
+    else:
+        assert proc.returncode == 1 and "needs Graphviz's 'dot' program" in proc.stderr
+
+
+def test_new_station_validates_and_runs(tmp_path: Path) -> None:
+    assert cell("new", "press_feed", cwd=tmp_path).returncode == 0
+    assert cell("validate", "trees/press_feed.xml", cwd=tmp_path).returncode == 0
+    proc = cell("run", "press_feed", "--sim", "--parts", "2", "--json", "--db", str(tmp_path / "r.sqlite"),
+                cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.splitlines()[-1])
+    assert summary["parts_in"] == 2 and summary["where"] == {"placed": 2}
+    assert cell("new", "press_feed", cwd=tmp_path).returncode == 1  # no silent overwrite
+
+
+def test_unknown_station_and_json_error(tmp_path: Path) -> None:
+    proc = cell("run", "no_such_station", "--json", cwd=tmp_path)
+    assert proc.returncode == 1
+    assert "unknown station 'no_such_station'" in json.loads(proc.stdout)["error"]
+    assert proc.stderr.startswith("error: unknown station")
+
+
+@pytest.mark.parametrize("bad,fragment", [
+    ('[station]\ntick_hz = "fast"\n', "t.toml:2: error: station.tick_hz: expected a number"),
+    ('[devices]\nrobot = { host = "x" }\n', "t.toml:2: error: devices.robot.kind: missing (required)"),
+    ('[stations]\n', "t.toml:1: error: stations: unknown table"),
+    ('[devices]\nrobot = { kind = "warp_drive" }\n', "unknown device kind 'warp_drive'"),
+])
+def test_bad_station_config_names_file_line_key(tmp_path: Path, bad: str, fragment: str) -> None:
+    write(tmp_path, "t.xml", '<root BTCPP_format="4"><BehaviorTree><AlwaysSuccess/></BehaviorTree></root>')
+    write(tmp_path, "t.toml", bad)
+    proc = cell("run", str(tmp_path / "t.toml"))
+    assert proc.returncode == 1
+    assert fragment in proc.stderr
