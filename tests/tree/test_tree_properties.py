@@ -56,7 +56,7 @@ def test_generated_trees_tick_deterministically_and_balance_lifecycles(tmp_path:
     first = _trace(tmp_path, body)
     second = _trace(tmp_path, body)
     assert first == second
-    results, events, left_running = first
+    _results, events, left_running = first
     assert not left_running
     starts = sum(1 for kind, _ in events if kind == "start")
     ends = sum(1 for kind, _ in events if kind in ("done", "halt"))
