@@ -1,0 +1,1 @@
+"""Reusable skills (behaviours with typed ports) and the pure algorithms they wrap."""
