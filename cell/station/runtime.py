@@ -20,6 +20,7 @@ from cell.clock import SimClock, WallClock
 from cell.errors import CellError, SourceError, SourceErrors
 from cell.station.config import StationConfig, load_station_config
 from cell.station.devices import build_devices, build_world
+from cell.telemetry import Telemetry
 from cell.tree.builder import BuildOptions, build_tree
 from cell.tree.document import load_document
 from cell.tree.node import NodeError, TreeContext
@@ -54,6 +55,9 @@ class Station:
         self.clock = options.clock or (SimClock(step) if options.sim else WallClock(step))
         self.alarms = AlarmLog(self.clock.now)
         self.events = EventLog(self.clock.now)
+        self.telemetry = Telemetry()
+        # Called after every tick with the station (the recorder, scenario invariants, the daemon's status).
+        self.tick_listeners: list[Callable[[Station], None]] = []
         self.world: World | None = None
         self.devices: dict[str, Device] = {}
         self.trees: dict[str, Tree] = {}
@@ -61,7 +65,8 @@ class Station:
         self.last_result: TickResult | None = None
         self.tick_count = 0
         self.context = TreeContext(clock=self.clock, devices=self.devices, services={
-            "station": config, "alarms": self.alarms, "events": self.events, **options.services})
+            "station": config, "alarms": self.alarms, "events": self.events, "telemetry": self.telemetry,
+            **options.services})
 
     # -- building -------------------------------------------------------------------------------------
     @classmethod
@@ -156,6 +161,8 @@ class Station:
             result = FAILURE
         self.tick_count += 1
         self.last_result = result
+        for listener in self.tick_listeners:
+            listener(self)
         return result
 
     def _tick_error(self, tree: Tree, exc: Exception) -> None:
