@@ -1,0 +1,96 @@
+"""``cell vision measure`` / ``cell vision locate`` as a user runs them, on saved images."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import pytest
+from vision_scenes import CATALOG_TEXT, catalog, flange_frame, measure_frame
+
+CAT = catalog()
+
+
+def cell(*args: str) -> subprocess.CompletedProcess[str]:
+    exe = shutil.which("cell")
+    command = [exe] if exe else [sys.executable, "-m", "cell"]
+    return subprocess.run([*command, *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("vision_cli")
+    catalog_path = root / "parts.toml"
+    catalog_path.write_text(CATALOG_TEXT)
+    measure_img, _, _ = measure_frame(CAT["plate"].nominal.without_hole(1), 33.0)
+    cv2.imwrite(str(root / "plate.png"), measure_img)
+    scene = [(CAT["bracket"].nominal, -80.0, 0.0, 20.0), (CAT["disc"].nominal, 70.0, 0.0, 5.0)]
+    locate_img, view, _ = flange_frame(scene)
+    cv2.imwrite(str(root / "pick.png"), locate_img)
+    (root / "flange_scale.txt").write_text(repr(view.mm_per_px))
+    (root / "empty.png").write_bytes(b"")
+    (root / "junk.png").write_text("not an image\n")
+    return {"root": root, "catalog": catalog_path, "plate": root / "plate.png", "pick": root / "pick.png",
+            "empty": root / "empty.png", "junk": root / "junk.png", "scale": root / "flange_scale.txt"}
+
+
+def test_measure_prints_the_verdict_as_json_and_draws_an_overlay(files: dict[str, Path]) -> None:
+    overlay = files["root"] / "plate_overlay.png"
+    proc = cell("vision", "measure", str(files["plate"]), "--catalog", str(files["catalog"]), "--scale", "0.1",
+                "--json", "--overlay", str(overlay))
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert list(doc) == ["part", "verdict", "reasons", "width_mm", "height_mm", "holes", "center_px", "angle_deg"]
+    assert (doc["part"], doc["verdict"], doc["reasons"]) == ("plate", "reject", ["hole_missing"])
+    assert doc["width_mm"] == pytest.approx(CAT["plate"].width_mm, abs=0.03)
+    assert len(doc["holes"]) == 3
+    picture = cv2.imread(str(overlay))
+    assert picture is not None and picture.shape[:2] == (964, 1292) and picture.ndim == 3
+
+
+def test_locate_prints_every_part_as_json(files: dict[str, Path]) -> None:
+    scale = files["scale"].read_text()
+    proc = cell("vision", "locate", str(files["pick"]), "--catalog", str(files["catalog"]), "--scale", scale,
+                "--json", "--overlay", str(files["root"] / "pick_overlay.png"))
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert sorted(p["part"] for p in doc["parts"]) == ["bracket", "disc"]
+    assert all(list(p) == ["part", "x_mm", "y_mm", "angle_deg", "score"] for p in doc["parts"])
+    assert (files["root"] / "pick_overlay.png").stat().st_size > 0
+
+
+def test_without_json_the_answer_is_for_a_person(files: dict[str, Path]) -> None:
+    proc = cell("vision", "measure", str(files["plate"]), "--catalog", str(files["catalog"]), "--scale", "0.1")
+    assert proc.returncode == 0
+    assert "plate" in proc.stdout and "reject" in proc.stdout and "hole_missing" in proc.stdout
+
+
+@pytest.mark.parametrize(("image", "scale", "words"), [
+    ("junk", "0.1", "cannot read the image"),
+    ("empty", "0.1", "empty"),
+    ("missing", "0.1", "no such image"),
+    ("plate", "0", "--scale"),
+    ("plate", "-0.1", "--scale"),
+    ("plate", "abc", "--scale"),
+    ("plate", "nan", "--scale"),
+])
+def test_bad_input_is_an_error_with_exit_1(files: dict[str, Path], image: str, scale: str, words: str) -> None:
+    path = files.get(image, files["root"] / "missing.png")
+    proc = cell("vision", "measure", str(path), "--catalog", str(files["catalog"]), "--scale", scale, "--json")
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.startswith("error: ") and words in proc.stderr
+    assert words in json.loads(proc.stdout)["error"]
+
+
+def test_a_bad_catalog_names_file_line_and_key(files: dict[str, Path]) -> None:
+    bad = files["root"] / "bad.toml"
+    bad.write_text(CATALOG_TEXT.replace("tolerance_mm = 0.5\n", "", 1))
+    proc = cell("vision", "locate", str(files["pick"]), "--catalog", str(bad), "--scale", "0.25")
+    assert proc.returncode == 1
+    assert f"{bad}:" in proc.stderr and "parts.bracket.tolerance_mm: missing" in proc.stderr
+    assert "Traceback" not in proc.stderr
