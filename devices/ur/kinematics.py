@@ -129,9 +129,18 @@ class URKinematics:
 
         `q6_hint` fixes the last joint at the wrist singularity (q5 = 0), where any q6 works.
         """
+        return [q for _, q in self._solve(pose, q6_hint)]
+
+    def _solve(self, pose: Pose, q6_hint: float = 0.0,
+               branch: tuple[float, float, float] | None = None) -> list[tuple[tuple[float, float, float], np.ndarray]]:
+        """Solutions with their branch (shoulder, wrist, elbow signs); only `branch` when given.
+
+        Following one branch along a path is an eighth of the work of solving all of them, and a path
+        that stays on its branch is continuous unless it crosses a singularity (Hawkins 2013, sec. 2).
+        """
         d, a, alpha = self.dh.d, self.dh.a, self.dh.alpha
         t06 = pose_to_matrix(pose) @ self._tcp_inv
-        solutions: list[np.ndarray] = []
+        solutions: list[tuple[tuple[float, float, float], np.ndarray]] = []
         p05 = t06 @ np.array([0.0, 0.0, -d[5], 1.0])
         r_xy = math.hypot(p05[0], p05[1])
         if r_xy < _EPS:
@@ -142,13 +151,13 @@ class URKinematics:
         psi = math.atan2(p05[1], p05[0])
         phi = math.acos(cos_phi)
         t60 = _inverse_rigid(t06)
-        for shoulder in (1.0, -1.0):
+        for shoulder in ((1.0, -1.0) if branch is None else (branch[0],)):
             q1 = psi + shoulder * phi + math.pi / 2
             s1, c1 = math.sin(q1), math.cos(q1)
             cos_q5 = _clip_unit((t06[0, 3] * s1 - t06[1, 3] * c1 - d[3]) / d[5])
             if cos_q5 is None:
                 continue
-            for wrist in (1.0, -1.0):
+            for wrist in ((1.0, -1.0) if branch is None else (branch[1],)):
                 q5 = wrist * math.acos(cos_q5)
                 s5 = math.sin(q5)
                 if abs(s5) < 1e-6:              # wrist singular: acos near 1 is only good to ~1e-8
@@ -165,7 +174,7 @@ class URKinematics:
                 cos_q3 = _clip_unit((norm_p13 ** 2 - a[1] ** 2 - a[2] ** 2) / (2.0 * a[1] * a[2]), 1e-6)
                 if cos_q3 is None:
                     continue                           # elbow cannot stretch (or fold) that far
-                for elbow in (1.0, -1.0):
+                for elbow in ((1.0, -1.0) if branch is None else (branch[2],)):
                     q3 = elbow * math.acos(cos_q3)
                     sin_arg = _clip_unit(a[2] * math.sin(q3) / norm_p13) if norm_p13 > _EPS else None
                     if sin_arg is None:
@@ -173,7 +182,8 @@ class URKinematics:
                     q2 = -math.atan2(p13[1], -p13[0]) + math.asin(sin_arg)
                     t34 = _dh_inverse(q3, d[2], a[2], alpha[2]) @ _dh_inverse(q2, d[1], a[1], alpha[1]) @ t14
                     q4 = math.atan2(t34[1, 0], t34[0, 0])
-                    solutions.append(np.array([_wrap(v) for v in (q1, q2, q3, q4, q5, q6)]))
+                    solutions.append(((shoulder, wrist, elbow),
+                                      np.array([_wrap(v) for v in (q1, q2, q3, q4, q5, q6)])))
         return solutions
 
     def _matches(self, q: np.ndarray, pose: Pose, tol_mm: float = 1e-3, tol_rad: float = 1e-5) -> bool:
@@ -254,8 +264,19 @@ class URKinematics:
         path = LinearPath(self.forward(q_start), target)
         count = int(min(40, max(2, math.ceil(max(path.distance / spacing_mm, path.angle / spacing_rad)))))
         q = np.asarray(q_start, dtype=float)
+        # The branch the arm is on now: follow it along the line (a branch change is a singularity).
+        wrapped = np.array([_wrap(v) for v in q])
+        start = [(b, sol) for b, sol in self._solve(self.forward(q), q6_hint=float(q[5]))
+                 if float(np.max(np.abs(np.array([_wrap(v) for v in sol - wrapped])))) < 1e-4]
+        branch = start[0][0] if start else None
         for i, pose in enumerate(path.samples(count)[1:], start=1):
-            nxt = self.inverse(pose, q)
+            nxt = None
+            if branch is not None:
+                found = self._solve(pose, q6_hint=float(q[5]), branch=branch)
+                if found:
+                    nxt = self._fit_to_limits(found[0][1], q)
+            if nxt is None or float(np.max(np.abs(nxt - q))) > max_joint_step:
+                nxt = self.inverse(pose, q)          # off the branch: the full search decides
             if nxt is None:
                 return f"the straight line to {target} leaves the reach of the arm at {100 * i // count}%"
             jump = float(np.max(np.abs(nxt - q)))
