@@ -31,6 +31,9 @@ def register(cli: CommandSet) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="initial blackboard value")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     p.add_argument("--quiet", action="store_true", help="no progress line on a terminal")
+    from cell.recording.cli import add_recording_arguments
+
+    add_recording_arguments(p)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -61,9 +64,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     for part in records.recovered:
         station.alarms.raise_alarm("records", f"part {part.id} was interrupted at step '{part.last_step}' "
                                    f"(last known place: {part.location})", code="interrupted", alarm_class="info")
+    recorder = None
     try:
         station.build()
         station.connect()
+        from cell.recording.cli import recording_from_args
+
+        recorder = recording_from_args(station, args)
         world = station.world
         finished = getattr(world, "finished", None)
         max_sim = args.max_sim_s if args.max_sim_s is not None else (None if args.parts else 600.0)
@@ -72,6 +79,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         progress.done()
         station.close()
+        if recorder is not None:
+            recorder.close()
         interrupted = records.interrupt_open()
     wall = time.monotonic() - wall_start
     summary: dict[str, Any] = {"station": config.name, "result": status_name(result) if result is not RUNNING
@@ -82,6 +91,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     summary.update({"sim_time_s": round(station.clock.now(), 3), "wall_time_s": round(wall, 3),
                     "ticks": station.tick_count,
                     "alarms": [str(a) for a in station.alarms.active()]})
+    if recorder is not None:
+        summary["recording"] = recorder.stats.to_json()
     if args.json:
         print(json.dumps(summary))
     else:

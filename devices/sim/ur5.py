@@ -80,6 +80,7 @@ class SimUR5:
         self._q = np.asarray(home, dtype=float)
         self._pose = self.kinematics.forward(self._q)
         self._joints_fresh = True
+        self._branch: tuple[float, float, float] | None = None   # IK branch followed during linear moves
         self._now = clock.now()
         self._motion: JointMotion | LinearMotion | None = None
         self._status: OpStatus[None] | None = None
@@ -157,7 +158,9 @@ class SimUR5:
     def joint_positions(self) -> tuple[float, ...]:
         if not self._joints_fresh:
             # Linear moves keep the exact tool pose; joints follow by IK on demand (cheaper per tick).
-            q = self.kinematics.inverse(self._pose, self._q)
+            if self._branch is None:
+                self._branch = self.kinematics.branch_of(self._q)
+            q = self.kinematics.follow(self._pose, self._q, self._branch)
             if q is not None:
                 self._q = q
             self._joints_fresh = True
@@ -215,6 +218,7 @@ class SimUR5:
             self._q = motion.joints_at(now)
             self._pose = self.kinematics.forward(self._q)
             self._joints_fresh = True
+            self._branch = None
         else:
             self._pose = motion.pose_at(now)
             self._joints_fresh = False
@@ -274,6 +278,7 @@ class SimUR5:
         self._q = np.asarray(joints, dtype=float)
         self._pose = self.kinematics.forward(self._q)
         self._joints_fresh = True
+        self._branch = None
 
     @property
     def sim_motion(self) -> JointMotion | LinearMotion | None:

@@ -186,6 +186,27 @@ class URKinematics:
                                       np.array([_wrap(v) for v in (q1, q2, q3, q4, q5, q6)])))
         return solutions
 
+    def branch_of(self, q: Joints) -> tuple[float, float, float] | None:
+        """The (shoulder, wrist, elbow) branch joints `q` are on, or None at a singularity."""
+        wrapped = np.array([_wrap(float(v)) for v in q])
+        for branch, sol in self._solve(self.forward(q), q6_hint=float(wrapped[5])):
+            if float(np.max(np.abs(np.array([_wrap(v) for v in sol - wrapped])))) < 1e-4:
+                return branch
+        return None
+
+    def follow(self, pose: Pose, q_near: Joints, branch: tuple[float, float, float] | None,
+               max_joint_step: float = 0.5) -> np.ndarray | None:
+        """The solution for `pose` on `branch` nearest `q_near` (a step along a path); the full search
+        when there is no branch or the step would jump."""
+        near = np.asarray(q_near, dtype=float)
+        if branch is not None:
+            found = self._solve(pose, q6_hint=float(near[5]), branch=branch)
+            if found:
+                fitted = self._fit_to_limits(found[0][1], near)
+                if fitted is not None and float(np.max(np.abs(fitted - near))) <= max_joint_step:
+                    return fitted
+        return self.inverse(pose, near)
+
     def _matches(self, q: np.ndarray, pose: Pose, tol_mm: float = 1e-3, tol_rad: float = 1e-5) -> bool:
         """FK of `q` lands on `pose` (guards the branches clipped by rounding at the reach boundary)."""
         got = self.flange_matrix(q) @ self._tcp
