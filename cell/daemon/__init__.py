@@ -1,0 +1,19 @@
+"""The sequencer daemon: one station run all shift under the PackML lifecycle, with operator control.
+
+`cell daemon STATION` builds the station, then ticks it at the station's rate until it is told to stop.
+The pieces, one idea each:
+
+- `settings`, `acting_trees`, `alarm_policy`: the station file's ``[daemon]``, ``[lifecycle]`` and
+  ``[alarms]`` tables, checked before anything runs;
+- `controller`: the station under the lifecycle (which tree runs in which state, state-complete,
+  alarms that move the station, commands from other threads applied at the start of a tick);
+- `health`: device faults polled every tick; `requests`: the thread-safe queue into the tick thread;
+- `counters`: this run's part counters and the last part, read from the part records;
+- `tick_loop`: the fixed-rate loop and its lateness statistics;
+- `http_api`, `page/`, `token`: the local control API, the operator page it serves, the bearer token;
+- `reload`: hot reload of the station's files; `recovery`: what survives a crash; `shutdown`:
+  signals and the Stop/Abort sequence; `systemd`: readiness and watchdog notifications;
+- `runner`: wires them together; `client`: what ``cell ctl`` speaks.
+
+docs/daemon.md is the operator's and integrator's description of all of it.
+"""

@@ -1,0 +1,98 @@
+"""Part counters of this run and the last part, read from the part-record database for the status.
+
+The records are the truth a person can query later, so the counters come from them and not from a
+tally of our own. The status is read from HTTP threads, so this uses its own read-only connection
+(WAL lets it read while the tick thread writes) and answers from a cache at most half a second old.
+
+A finished part counts as accepted when its verdict is one of `ACCEPTED_VERDICTS` (any case), as
+rejected otherwise.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import sqlite3
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+ACCEPTED_VERDICTS = ("accept", "accepted", "ok", "pass", "good")
+_CACHE_S = 0.5
+_LAST_COLUMNS = ("id", "status", "part_type", "last_step", "location", "measurement", "verdict", "reasons",
+                 "destination", "started_wall", "finished_wall")
+
+
+class PartCounters:
+    def __init__(self, db_path: Path, run_id: str, station: str, *, recovered: int = 0) -> None:
+        self.db_path = db_path
+        self.run_id = run_id
+        self.station = station
+        self.recovered = recovered
+        self._lock = threading.Lock()
+        self._db: sqlite3.Connection | None = None
+        self._cached: dict[str, Any] | None = None
+        self._cached_at = 0.0
+        # Parts are appended, so this run's records are the rows after the last one at start: a rowid
+        # range, not a scan of every part the station ever made (the table has no index on run_id).
+        self._first_rowid = 0
+        with self._lock:
+            try:
+                row = self._connection().execute("SELECT COALESCE(MAX(rowid), 0) FROM parts").fetchone()
+                self._first_rowid = int(row[0])
+            except sqlite3.Error:
+                pass   # reported by read() with the error
+
+    def _connection(self) -> sqlite3.Connection:
+        if self._db is None:
+            self._db = sqlite3.connect(f"file:{self.db_path}?mode=ro", uri=True, timeout=1.0,
+                                       check_same_thread=False)
+        return self._db
+
+    def read(self) -> dict[str, Any]:
+        """{"counters": {...}, "last_part": ..., "last_finished": ...}, at most half a second old."""
+        with self._lock:
+            now = time.monotonic()
+            if self._cached is not None and now - self._cached_at < _CACHE_S:
+                return self._cached
+            try:
+                result = self._query(self._connection())
+            except sqlite3.Error as exc:
+                result = {"counters": {"error": f"part records: {exc}"}, "last_part": None,
+                          "last_finished": None}
+            self._cached, self._cached_at = result, now
+            return result
+
+    def _query(self, db: sqlite3.Connection) -> dict[str, Any]:
+        rows = db.execute("SELECT status, LOWER(COALESCE(verdict, '')), COUNT(*) FROM parts "
+                          "WHERE rowid > ? AND run_id = ? GROUP BY 1, 2", (self._first_rowid, self.run_id)).fetchall()
+        counts = {"parts_in": 0, "accepted": 0, "rejected": 0, "in_progress": 0, "interrupted": 0,
+                  "recovered": self.recovered}
+        for status, verdict, n in rows:
+            counts["parts_in"] += n
+            if status == "done":
+                counts["accepted" if verdict in ACCEPTED_VERDICTS else "rejected"] += n
+            elif status in ("in_progress", "interrupted"):
+                counts[status] += n
+        return {"counters": counts,
+                "last_part": self._last(db, ""),
+                "last_finished": self._last(db, "AND status = 'done' ")}
+
+    def _last(self, db: sqlite3.Connection, condition: str) -> dict[str, Any] | None:
+        row = db.execute(f"SELECT {', '.join(_LAST_COLUMNS)} FROM parts WHERE station = ? {condition}"
+                         "ORDER BY rowid DESC LIMIT 1", (self.station,)).fetchone()
+        if row is None:
+            return None
+        last = dict(zip(_LAST_COLUMNS, row))
+        for key in ("measurement", "reasons"):
+            if last[key] is not None:
+                with contextlib.suppress(ValueError):   # a station's own text stays text
+                    last[key] = json.loads(last[key])
+        return last
+
+    def close(self) -> None:
+        with self._lock:
+            if self._db is not None:
+                self._db.close()
+                self._db = None

@@ -1,0 +1,64 @@
+"""Device health, polled every tick: each device's standing fault, and which ones are new or gone.
+
+`Device.fault()` is cheap and never blocks (the interface promises it: adapters report what their
+reader threads last saw), so the tick thread can ask every device on every tick. A fault that appears
+(or changes) is returned once by `poll()` so the controller raises one alarm for it; while it stands,
+it is a *cause still present* and Clear and Reset are refused.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from devices.base import Device, DeviceFault
+
+
+@dataclass(frozen=True)
+class HealthChange:
+    role: str
+    fault: DeviceFault | None        # None: the fault that stood has gone
+    previous: DeviceFault | None
+
+
+class DeviceHealth:
+    def __init__(self, devices: Mapping[str, Device]) -> None:
+        # Aliases (io = "robot") are one device: poll it once, under its first role.
+        self._devices: list[tuple[str, Device]] = []
+        seen: set[int] = set()
+        for role, device in devices.items():
+            if id(device) not in seen:
+                seen.add(id(device))
+                self._devices.append((role, device))
+        self.standing: dict[str, DeviceFault] = {}
+
+    @property
+    def roles(self) -> list[str]:
+        return [role for role, _ in self._devices]
+
+    def poll(self) -> list[HealthChange]:
+        """Ask every device for its fault; the changes since the last poll."""
+        changes: list[HealthChange] = []
+        for role, device in self._devices:
+            try:
+                fault = device.fault()
+            except Exception as exc:  # a broken health check is itself a fault of that device
+                fault = DeviceFault(role, f"its health check raised {type(exc).__name__}: {exc}",
+                                    code="health_check")
+            previous = self.standing.get(role)
+            if fault is None:
+                if previous is not None:
+                    del self.standing[role]
+                    changes.append(HealthChange(role, None, previous))
+            elif previous is None or (previous.code, previous.reason) != (fault.code, fault.reason):
+                self.standing[role] = fault
+                changes.append(HealthChange(role, fault, previous))
+        return changes
+
+    def causes(self) -> list[str]:
+        """One sentence per standing fault, for a refused Clear or Reset."""
+        return [f"{fault.device}: {fault.reason} ({fault.code})" for fault in self.standing.values()]
+
+    def to_json(self) -> dict[str, dict[str, str] | None]:
+        return {role: ({"code": self.standing[role].code, "reason": self.standing[role].reason}
+                       if role in self.standing else None) for role in self.roles}

@@ -1,0 +1,72 @@
+"""What survives a crash or a power loss, and what the operator is told after a restart.
+
+The part records already hold what matters most: every finished part is committed the moment its
+fate is known, and the in-flight part with its last completed step (`cell.records`). The daemon adds
+its own line in the records' ``station_state`` table: the lifecycle state (written at every change),
+whether it shut down cleanly, and the parts it left unfinished at an orderly exit.
+
+After a restart the daemon is always in Stopped (OPC 30050's initial state: nothing moves until the
+operator resets), and each part an earlier run left unfinished is an alarm saying where it was and
+what is known. That alarm *needs acknowledging*: Reset is refused until the operator has checked the
+cell (a part may still hang in the gripper) and acknowledged it.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from typing import Any
+
+from cell.alarms import Alarm, AlarmLog
+from cell.records import PartRecord, PartRecords
+
+log = logging.getLogger("cell.daemon")
+
+
+class StatePersistence:
+    """The daemon's line in the part-record database."""
+
+    def __init__(self, records: PartRecords) -> None:
+        self.records = records
+        self.previous: dict[str, Any] | None = records.load_state()
+
+    def save(self, state: str, *, clean_exit: bool = False, open_parts: list[str] | None = None) -> None:
+        self.records.save_state({"state": state, "wall": time.time(), "pid": os.getpid(),
+                                 "run_id": self.records.run_id, "clean_exit": clean_exit,
+                                 "open_parts": open_parts or []})
+
+
+def report_interrupted(records: PartRecords, previous: dict[str, Any] | None, alarms: AlarmLog,
+                       alarm_class: str) -> list[Alarm]:
+    """One alarm per part an earlier run left unfinished, and one if that run did not shut down cleanly."""
+    raised: list[Alarm] = []
+    parts: dict[str, PartRecord] = {p.id: p for p in records.recovered}
+    left_at_exit = (previous or {}).get("open_parts") or []
+    if left_at_exit:
+        for part in records.parts(status="interrupted"):
+            if part.id in left_at_exit:
+                parts.setdefault(part.id, part)
+    for part in parts.values():
+        what = f"part {part.id}"
+        if part.part_type:
+            what += f" ({part.part_type})"
+        known = []
+        if part.located is not None:
+            known.append("it was located")
+        if part.measurement is not None:
+            known.append("it was measured")
+        reason = (f"{what} was interrupted after step '{part.last_step}'; last known place: "
+                  f"{part.location or 'unknown'}{'; ' + ' and '.join(known) if known else ''}. "
+                  "Check the cell (the gripper, the fixtures) and acknowledge before Reset")
+        raised.append(alarms.raise_alarm(
+            "records", reason, code="interrupted_part", alarm_class=alarm_class, needs_ack=True, part_id=part.id,
+            last_step=part.last_step, location=part.location, part_type=part.part_type,
+            started_wall=part.started_wall, run_id=part.run_id))
+    if previous is not None and not previous.get("clean_exit", False):
+        when = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(float(previous.get("wall") or 0.0)))
+        raised.append(alarms.raise_alarm(
+            "daemon", f"the previous run (pid {previous.get('pid')}) ended without shutting down, in state "
+                      f"{previous.get('state')} at {when}: the daemon comes back in Stopped",
+            code="unclean_exit", alarm_class="info", previous_state=previous.get("state")))
+    return raised

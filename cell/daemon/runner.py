@@ -1,0 +1,318 @@
+"""`cell daemon`: build one station, then tick it under the lifecycle until a signal stops it.
+
+Start-up does everything that can fail before anything moves, in this order: read and check the
+station file (``[daemon]``, ``[lifecycle]``, ``[alarms]`` included), the token, bind the control port
+(a port in use fails here, before any device is touched), open the part records, build the world, the
+devices and every tree, connect the devices, report what an earlier run left unfinished, then serve
+and tick. The station always starts in Stopped.
+
+The main thread is the tick thread (signal handlers run there too, and only queue requests); the HTTP
+server and the reload watcher have a thread each. `Daemon` is also the `Backend` the HTTP API serves:
+its methods run on HTTP threads and only read snapshots or queue requests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+from cell.daemon.acting_trees import read_acting_trees
+from cell.daemon.alarm_policy import read_alarm_policy
+from cell.daemon.controller import StationController
+from cell.daemon.counters import PartCounters
+from cell.daemon.http_api import ControlAPI, is_loopback
+from cell.daemon.recovery import StatePersistence, report_interrupted
+from cell.daemon.reload import ReloadWatcher
+from cell.daemon.settings import DaemonSettings, read_daemon_settings
+from cell.daemon.shutdown import ShutdownSequence
+from cell.daemon.systemd import SystemdNotifier
+from cell.daemon.tick_loop import FixedRateLoop
+from cell.daemon.token import default_token_path, load_or_create_token
+from cell.lifecycle import PackMLState, StateChange
+from cell.station.config import load_station_config
+
+log = logging.getLogger("cell.daemon")
+S = PackMLState
+RELOAD_WAIT_S = 10.0
+MAX_FAILING_TICKS = 50
+
+
+@dataclass
+class DaemonOptions:
+    station: str
+    sim: bool = False
+    seed: int | None = None
+    host: str | None = None
+    port: int | None = None
+    db: Path | None = None
+    stop_timeout_s: float | None = None
+    autostart: bool | None = None
+    token_file: Path | None = None
+    connect_timeout_s: float = 10.0
+    recording: argparse.Namespace | None = None   # the --record... arguments (cell.recording.cli)
+
+
+class Daemon:
+    """One station under the daemon; `run()` returns the exit code."""
+
+    def __init__(self, options: DaemonOptions) -> None:
+        self.options = options
+        self.sim = options.sim
+        self.token_hint = ""
+        self.settings = DaemonSettings()
+        self.controller: StationController | None = None
+        self.counters: PartCounters | None = None
+        self.watcher: ReloadWatcher | None = None
+        self.loop: FixedRateLoop | None = None
+        self.shutdown: ShutdownSequence | None = None
+        self.notifier = SystemdNotifier()
+        self.url = ""
+        self.started_wall = time.time()
+        self._last_tick = time.monotonic()
+        self._failing_ticks = 0
+        self._autostart: str | None = None
+        self._reported = False   # the operator has been told what an earlier run left unfinished
+        self.exit_code = 0
+
+    # -- running --------------------------------------------------------------------------------------
+    def run(self) -> int:
+        from cell.clock import WallClock
+        from cell.records import PartRecords, default_db_path
+        from cell.station.runtime import Station, StationOptions
+        from cell.tree.document import load_document
+        from cell.tree.registry import NodeRegistry
+
+        opts = self.options
+        config = load_station_config(opts.station)
+        self.settings = settings = read_daemon_settings(config).overridden(
+            host=opts.host, port=opts.port, stop_timeout_s=opts.stop_timeout_s, autostart=opts.autostart)
+        policy = read_alarm_policy(config)
+        for warning in policy.warnings:
+            log.warning("%s", warning)
+        acting_ids = read_acting_trees(config, load_document(config.tree_path))
+        token_path = opts.token_file or default_token_path()
+        token, created = load_or_create_token(token_path)
+        self.token_hint = f"the token is in {token_path} on the daemon's computer"
+        api = ControlAPI(self, token, settings.host, settings.port)
+        cleanup: list[tuple[str, Any]] = [("the control API", api.close)]
+        try:
+            clock = WallClock(1.0 / config.tick_hz)
+            db_path = Path(opts.db) if opts.db else default_db_path(config.name, sim=opts.sim)
+            records = PartRecords(db_path, config.name, clock=clock, sim=opts.sim,
+                                  run_info={"daemon": True, "pid": os.getpid(), "seed": opts.seed})
+            cleanup.append(("the part records", records.close))
+            persistence = StatePersistence(records)
+            station = Station(config, NodeRegistry.default(), StationOptions(
+                sim=opts.sim, seed=opts.seed, clock=clock, services={"records": records}))
+            cleanup.append(("the station", lambda: self._close_station(station, records, persistence)))
+            station.build()
+            self.controller = controller = StationController(station, acting_ids=acting_ids, policy=policy,
+                                                             sim_hooks=opts.sim)
+            station.connect(opts.connect_timeout_s)
+            recorder = self._recorder(station)
+            if recorder is not None:
+                cleanup.insert(1, ("the recording", recorder.close))
+            controller.guard_tick_listeners()
+            controller.lifecycle.subscribe(lambda change: self._on_state_change(change, persistence, recorder))
+            recovered = report_interrupted(records, persistence.previous, station.alarms,
+                                           policy.codes["interrupted_part"])
+            self._reported = True
+            persistence.save(S.Stopped.name)
+            self.counters = PartCounters(db_path, records.run_id, config.name,
+                                         recovered=sum(1 for a in recovered if a.code == "interrupted_part"))
+            cleanup.append(("the counters", self.counters.close))
+            self.watcher = controller.reload = ReloadWatcher(station, check_s=settings.reload_check_s).start()
+            cleanup.append(("the reload watcher", self.watcher.close))
+            self.loop = FixedRateLoop(config.tick_hz, late_after_s=settings.late_tick_s)
+            self.shutdown = ShutdownSequence(controller.requests, stop_timeout_s=settings.stop_timeout_s,
+                                             abort_timeout_s=settings.abort_timeout_s,
+                                             on_reload=self._reload_in_background)
+            self.shutdown.install()
+            cleanup.append(("the signal handlers", self.shutdown.restore))
+            api.start()
+            # Closed first on the way out: no request may reach a half-closed daemon.
+            cleanup.append(cleanup.pop(0))
+            self.url = api.url
+            self._announce(config.name, db_path, token_path, created)
+            self._autostart = "reset" if settings.autostart else None
+            self.notifier.ready(f"{config.name}: Stopped")
+            self._last_tick = time.monotonic()
+            self.loop.run(self._tick)
+        finally:
+            self.notifier.stopping()
+            for what, close in reversed(cleanup):
+                try:
+                    close()
+                except Exception as exc:
+                    log.error("closing %s failed: %s: %s", what, type(exc).__name__, exc)
+            self.notifier.close()
+        log.info("exit %d", self.exit_code)
+        return self.exit_code
+
+    def _tick(self) -> None:
+        controller, loop, shutdown = self.controller, self.loop, self.shutdown
+        assert controller is not None and loop is not None and shutdown is not None
+        try:
+            controller.tick()
+            self._failing_ticks = 0
+        except Exception as exc:
+            self._failing_ticks += 1
+            controller._report_unexpected("the tick", exc)
+            if self._failing_ticks >= MAX_FAILING_TICKS:
+                log.error("the tick failed %d times in a row: exiting, so the service manager restarts the "
+                          "daemon (it comes back in Stopped)", self._failing_ticks)
+                self.exit_code = 1
+                loop.stop()
+                return
+        now = time.monotonic()
+        self._last_tick = now
+        self.notifier.watchdog(now)
+        if self._autostart is not None:
+            self._autostart_step(controller)
+        code = shutdown.check(controller.lifecycle.state, now)
+        if code is not None:
+            self.exit_code = code
+            loop.stop()
+
+    def _autostart_step(self, controller: StationController) -> None:
+        state = controller.lifecycle.state
+        if self._autostart == "reset":
+            causes = controller.causes()
+            if state is not S.Stopped:
+                log.warning("autostart skipped: the station is %s", state.name)
+                self._autostart = None
+            elif causes:
+                log.warning("autostart skipped: %s", "; ".join(causes))
+                self._autostart = None
+            else:
+                controller.requests.post("command", "autostart", command="reset")
+                self._autostart = "start"
+        elif self._autostart == "start":
+            if state is S.Idle:
+                controller.requests.post("command", "autostart", command="start")
+                self._autostart = None
+            elif state is not S.Resetting and state is not S.Stopped:
+                log.warning("autostart stopped: the station went to %s", state.name)
+                self._autostart = None
+
+    def _on_state_change(self, change: StateChange, persistence: StatePersistence, recorder: Any) -> None:
+        persistence.save(change.new.name)
+        if recorder is not None:
+            recorder.record_state(change.new.name, change.new.value, change.command)
+        self.notifier.status(f"{change.new.name} ({change.new.value})")
+
+    def _recorder(self, station: Any) -> Any:
+        args = self.options.recording
+        if args is None:
+            return None
+        from cell.recording.cli import recording_from_args
+
+        return recording_from_args(station, args)
+
+    def _close_station(self, station: Any, records: Any, persistence: StatePersistence) -> None:
+        state = self.controller.lifecycle.state.name if self.controller is not None else S.Stopped.name
+        station.close()
+        open_parts = [p.id for p in records.interrupt_open()]
+        if not self._reported:
+            # The start failed before the operator was told what an earlier run left unfinished (opening
+            # the records marked those parts interrupted already): keep it all for the next start.
+            previous = persistence.previous or {}
+            kept = [*previous.get("open_parts", []), *(p.id for p in records.recovered), *open_parts]
+            persistence.save(str(previous.get("state") or state), clean_exit=bool(previous.get("clean_exit", True)),
+                             open_parts=list(dict.fromkeys(kept)))
+            return
+        if open_parts:
+            log.warning("parts left unfinished: %s (reported again at the next start)", ", ".join(open_parts))
+        persistence.save(state, clean_exit=True, open_parts=open_parts)
+
+    def _announce(self, name: str, db_path: Path, token_path: Path, created: bool) -> None:
+        settings = self.settings
+        if not is_loopback(settings.host):
+            log.warning("the control API listens on %s, not only on this computer: anyone on the network can "
+                        "read the status, and commands cross the network unencrypted (the token too)",
+                        settings.host)
+        log.info("station %s%s: %s Hz; part records %s", name, " (simulated)" if self.sim else "",
+                 f"{1.0 / self.loop.period_s:g}" if self.loop else "?", db_path)
+        log.info("token file %s%s", token_path, " (new)" if created else "")
+        log.info("listening on %s", self.url)
+
+    def _reload_in_background(self) -> None:
+        if self.watcher is not None:
+            self.watcher.check_soon()   # from a signal handler: wake the watcher, never wait or lock
+
+    # -- the Backend the HTTP API serves (HTTP threads) -------------------------------------------------------
+    def status(self) -> dict[str, Any]:
+        controller = self.controller
+        if controller is None:
+            return {"state": None, "starting": True}
+        snapshot = controller.snapshot()
+        alarms = [self._alarm_json(a) for a in controller.station.alarms.active()]
+        parts = self.counters.read() if self.counters is not None else {}
+        return {
+            "station": controller.station.config.name,
+            "sim": self.sim,
+            "pid": os.getpid(),
+            "url": self.url,
+            "started_wall": self.started_wall,
+            **snapshot,
+            "alarms": alarms,
+            **parts,
+            "ticks": self.loop.stats.summary() if self.loop is not None else None,
+            "tick_age_s": round(time.monotonic() - self._last_tick, 3),
+            "reload": self.watcher.status() if self.watcher is not None else None,
+            "shutdown": self.shutdown.status() if self.shutdown is not None else None,
+        }
+
+    def alarms(self) -> dict[str, Any]:
+        controller = self.controller
+        if controller is None:
+            return {"active": [], "history": []}
+        every = controller.station.alarms.all()
+        return {"active": [self._alarm_json(a) for a in every if a.active],
+                "history": [self._alarm_json(a) for a in every]}
+
+    def _alarm_json(self, alarm: Any) -> dict[str, Any]:
+        assert self.controller is not None
+        entry = alarm.to_json()
+        entry["cause_present"] = self.controller.cause_present(alarm)
+        entry["text"] = str(alarm)
+        return dict(entry)
+
+    def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]:
+        assert self.controller is not None
+        result: dict[str, Any] = self.controller.requests.ask(kind, origin, self.settings.command_timeout_s,
+                                                              **args)
+        return result
+
+    def reload_check(self) -> dict[str, Any]:
+        assert self.watcher is not None
+        return self.watcher.request_check(timeout_s=RELOAD_WAIT_S)
+
+
+def configure_logging(*, verbose: bool) -> None:
+    """One line per event on stderr; journald's priority prefixes when stderr is the journal."""
+    handler = logging.StreamHandler(sys.stderr)
+    if os.environ.get("JOURNAL_STREAM"):
+        handler.setFormatter(_JournalFormatter())
+    else:
+        handler.setFormatter(logging.Formatter("%(asctime)s.%(msecs)03d %(levelname)s %(message)s",
+                                               datefmt="%Y-%m-%d %H:%M:%S"))
+    root = logging.getLogger("cell")
+    root.handlers[:] = [handler]
+    root.setLevel(logging.DEBUG if verbose else logging.INFO)
+    root.propagate = False
+
+
+class _JournalFormatter(logging.Formatter):
+    # sd-daemon(3): "<N>" at the start of a line sets its syslog priority; journald adds the time.
+    _PRIORITY: ClassVar[dict[int, int]] = {logging.DEBUG: 7, logging.INFO: 6, logging.WARNING: 4,
+                                           logging.ERROR: 3, logging.CRITICAL: 2}
+
+    def format(self, record: logging.LogRecord) -> str:
+        return f"<{self._PRIORITY.get(record.levelno, 6)}>{super().format(record)}"

@@ -1,0 +1,132 @@
+"""The control API over real HTTP: the token, what needs it and what does not, bad requests, `cell ctl`,
+the token file, and systemd's notifications."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from daemon_kit import DaemonProcess, gate, to_stopped
+
+from cell.cli.main import main
+
+
+def test_status_and_alarms_need_no_token(gated: DaemonProcess) -> None:
+    to_stopped(gated)
+    status = gated.status()
+    assert status["station"] == "gated" and status["sim"] is True
+    assert (status["state"], status["state_number"], status["mode"]) == ("Stopped", 2, "Production")
+    assert status["allowed"] == ["Reset", "Abort"]
+    assert status["ticks"]["rate_hz"] == 100.0 and status["ticks"]["ticks"] > 0
+    assert status["counters"]["parts_in"] == 0 and status["alarms"] == []
+    assert status["reload"]["version"] == 1 and status["reload"]["errors"] == []
+    alarms = gated.get("/api/alarms")
+    assert set(alarms) == {"active", "history"}
+
+
+def test_commands_need_the_token(gated: DaemonProcess) -> None:
+    to_stopped(gated)
+    for path, body in (("/api/command", {"command": "reset"}), ("/api/alarms/ack", {}), ("/api/reload", {}),
+                       ("/api/sim/hook", {"device": "robot", "hook": "protective_stop"})):
+        code, payload = gated.request("POST", path, body)
+        assert code == 401 and "Authorization: Bearer TOKEN" in payload["error"], (path, payload)
+        code, payload = gated.request("POST", path, body, token="not-the-token-" + "x" * 30)
+        assert code == 401, (path, payload)
+        code, payload = gated.request("POST", path, body, headers={"Authorization": f"Basic {gated.token}"})
+        assert code == 401, (path, payload)
+    status = gated.status()
+    assert status["state"] == "Stopped" and status["devices"]["robot"] is None
+    assert gated.token not in gated.log()
+
+
+def test_bad_requests_get_clear_errors(gated: DaemonProcess) -> None:
+    to_stopped(gated)
+    code, payload = gated.command("go")
+    assert code == 400 and payload["error"].startswith("unknown command 'go': commands are Reset, Start, Stop")
+    code, payload = gated.request("POST", "/api/command", raw=b"{not json", token=gated.token)
+    assert code == 400 and "not JSON" in payload["error"]
+    code, payload = gated.request("POST", "/api/command", ["start"], token=gated.token)
+    assert code == 400 and "JSON object" in payload["error"]
+    code, payload = gated.post("/api/command", {"command": 3})
+    assert code == 400 and "command name" in payload["error"]
+    code, payload = gated.post("/api/alarms/ack", {"id": 999})
+    assert code == 404 and "no active alarm #999" in payload["error"]
+    code, payload = gated.post("/api/sim/hook", {"device": "camera", "hook": "protective_stop"})
+    assert code == 404 and "no device 'camera'" in payload["error"]
+    code, payload = gated.post("/api/sim/hook", {"device": "robot", "hook": "explode"})
+    assert code == 404 and "sim_protective_stop" in payload["error"]
+    code, payload = gated.request("GET", "/api/nothing")
+    assert code == 404
+    assert gated.status()["state"] == "Stopped"
+
+
+def test_a_refusal_says_why_and_what_is_allowed(gated: DaemonProcess) -> None:
+    to_stopped(gated)
+    code, payload = gated.command("start")
+    assert code == 409
+    assert payload == {"error": "Start is not allowed in Stopped: allowed are Reset, Abort", "state": "Stopped",
+                       "state_number": 2, "allowed": ["Reset", "Abort"]}
+
+
+def test_token_file_is_private_and_not_in_the_page(gated: DaemonProcess) -> None:
+    token_file = gated.data_dir / "daemon.token"
+    assert stat.S_IMODE(token_file.stat().st_mode) == 0o600
+    assert len(gated.token) >= 40
+    for path in ("/", "/page.js", "/page.css"):
+        code, body = gated.request("GET", path)
+        assert code == 200 and gated.token not in body
+    code, body = gated.request("GET", "/")
+    assert "<title>cell</title>" in body
+
+
+def _ctl(gated: DaemonProcess, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+         *args: str, url: str | None = None) -> tuple[int, str, str]:
+    """`cell ctl` in this process (its entry point, real HTTP): exit code, stdout, stderr."""
+    monkeypatch.setenv("CELL_DATA_DIR", str(gated.data_dir))
+    code = main(["ctl", "--url", url or gated.url, *args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cell_ctl_commands_refusals_and_status(gated: DaemonProcess, capsys: pytest.CaptureFixture[str],
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    to_stopped(gated)
+    gate(gated, "digital_in7", True)
+    try:
+        code, out, err = _ctl(gated, capsys, monkeypatch, "reset")
+        assert code == 0 and out.startswith("Reset: "), err
+        gated.wait_state("Idle")
+        code, out, err = _ctl(gated, capsys, monkeypatch, "hold")
+        assert code == 1
+        assert "error: Hold is not allowed in Idle: allowed are Start, Stop, Abort" in err
+        code, out, err = _ctl(gated, capsys, monkeypatch, "status")
+        assert code == 0 and "gated (simulated): Idle (4)" in out
+        # Once through the installed entry point in its own process, as an operator types it.
+        env = {**os.environ, "CELL_DATA_DIR": str(gated.data_dir)}
+        done = subprocess.run([sys.executable, "-m", "cell", "ctl", "--url", gated.url, "status", "--json"],
+                              env=env, capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0 and json.loads(done.stdout)["state"] == "Idle", done.stderr
+    finally:
+        gate(gated, "digital_in7", False)
+        to_stopped(gated)
+    code, out, err = _ctl(gated, capsys, monkeypatch, "status", url="http://127.0.0.1:9/")
+    assert code == 1 and "no daemon answers at http://127.0.0.1:9/" in err
+
+
+def test_systemd_hears_ready_status_and_the_watchdog(gated: DaemonProcess,
+                                                     notify_socket: tuple[socket.socket, Path]) -> None:
+    sock, _ = notify_socket
+    seen: list[str] = []
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and not ({"READY=1", "WATCHDOG=1"} <= set(seen)):
+        seen.extend(sock.recv(4096).decode().split("\n"))
+    assert "READY=1" in seen and "WATCHDOG=1" in seen
+    assert any(line.startswith("STATUS=gated") for line in seen)
+    assert f"MAINPID={gated.proc.pid if gated.proc else 0}" in seen

@@ -1,0 +1,261 @@
+"""The daemon's small pieces on their own: the token file, the request queue, the shutdown sequence,
+systemd notifications, device health, and the HTTP layer in front of a stand-in backend."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import stat
+import threading
+import urllib.error
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+from unittest.mock import create_autospec
+
+import pytest
+
+from cell.clock import SimClock
+from cell.daemon.health import DeviceHealth
+from cell.daemon.http_api import ControlAPI, is_loopback
+from cell.daemon.requests import RequestQueue, TickThreadBusy
+from cell.daemon.shutdown import ShutdownSequence
+from cell.daemon.systemd import SystemdNotifier
+from cell.daemon.token import load_or_create_token, read_token, token_matches
+from cell.errors import CellError
+from cell.lifecycle import CommandRefused, PackMLState
+from devices.base import DeviceFault
+from devices.sim.ur5 import SimUR5
+
+S = PackMLState
+
+
+# -- the token ------------------------------------------------------------------------------------------
+def test_the_token_is_made_once_private_and_compared_properly(tmp_path: Path) -> None:
+    path = tmp_path / "data" / "daemon.token"
+    token, created = load_or_create_token(path)
+    assert created and len(token) >= 40 and stat.S_IMODE(path.stat().st_mode) == 0o600
+    assert load_or_create_token(path) == (token, False) and read_token(path) == token
+    assert token_matches(token, f"Bearer {token}") and token_matches(token, f"bearer  {token} ")
+    for header in (None, "", token, f"Basic {token}", f"Bearer {token[:-1]}", f"Bearer {token}x"):
+        assert not token_matches(token, header)
+    path.chmod(0o644)
+    with pytest.raises(CellError, match=r"can be read by others \(mode 0644\): run chmod 600"):
+        read_token(path)
+    path.chmod(0o600)
+    path.write_text("short\n")
+    with pytest.raises(CellError, match="holds no usable token"):
+        read_token(path)
+    with pytest.raises(CellError, match=r"no token file at .*start the daemon once"):
+        read_token(tmp_path / "missing.token")
+
+
+# -- requests into the tick thread ----------------------------------------------------------------------
+def test_an_answered_request_returns_what_the_tick_thread_said() -> None:
+    queue = RequestQueue()
+    stop = threading.Event()
+
+    def tick_thread() -> None:
+        while not stop.is_set():
+            for request in queue.drain():
+                assert request.reply is not None
+                if request.args["command"] == "bad":
+                    request.reply.set_exception(CommandRefused("bad", S.Idle, ["Start"], "no"))
+                else:
+                    request.reply.set_result({"state": "Starting", "origin": request.origin})
+            stop.wait(0.005)
+
+    thread = threading.Thread(target=tick_thread)
+    thread.start()
+    try:
+        assert queue.ask("command", "http 1.2.3.4", 5.0, command="start") == {"state": "Starting",
+                                                                          "origin": "http 1.2.3.4"}
+        with pytest.raises(CommandRefused):
+            queue.ask("command", "http", 5.0, command="bad")
+    finally:
+        stop.set()
+        thread.join()
+
+
+def test_a_request_nobody_took_in_time_is_never_applied_later() -> None:
+    queue = RequestQueue()
+    with pytest.raises(TickThreadBusy, match="it was not applied"):
+        queue.ask("command", "http", 0.05, command="start")
+    queue.post("command", "signal SIGTERM", command="stop")
+    taken = queue.drain()
+    assert [(r.kind, r.args) for r in taken] == [("command", {"command": "stop"})]   # the cancelled one is gone
+
+
+# -- the shutdown sequence --------------------------------------------------------------------------------
+def _commands(queue: RequestQueue) -> list[str]:
+    return [r.args["command"] for r in queue.drain()]
+
+
+def test_first_signal_stops_and_exits_0_once_stopped() -> None:
+    queue = RequestQueue()
+    shutdown = ShutdownSequence(queue, stop_timeout_s=30.0, abort_timeout_s=10.0)
+    assert shutdown.check(S.Execute, now=0.0) is None
+    shutdown._on_signal(15, None)
+    assert shutdown.check(S.Execute, now=1.0) is None and _commands(queue) == ["stop"]
+    assert shutdown.check(S.Stopping, now=2.0) is None
+    assert shutdown.check(S.Stopped, now=3.0) == 0
+
+
+def test_at_rest_already_exits_0_at_once() -> None:
+    for state in (S.Stopped, S.Aborted):
+        queue = RequestQueue()
+        shutdown = ShutdownSequence(queue, stop_timeout_s=30.0, abort_timeout_s=10.0)
+        shutdown._on_signal(2, None)
+        assert shutdown.check(state, now=0.0) == 0 and _commands(queue) == []
+
+
+def test_stop_timeout_then_abort_then_exit_1() -> None:
+    queue = RequestQueue()
+    shutdown = ShutdownSequence(queue, stop_timeout_s=30.0, abort_timeout_s=10.0)
+    shutdown._on_signal(15, None)
+    shutdown.check(S.Execute, now=0.0)
+    assert shutdown.check(S.Stopping, now=29.9) is None
+    assert shutdown.check(S.Stopping, now=30.0) is None and _commands(queue) == ["stop", "abort"]
+    assert shutdown.check(S.Aborting, now=31.0) is None
+    assert shutdown.check(S.Aborted, now=32.0) == 1
+
+
+def test_an_abort_that_does_not_finish_still_exits() -> None:
+    queue = RequestQueue()
+    shutdown = ShutdownSequence(queue, stop_timeout_s=1.0, abort_timeout_s=2.0)
+    shutdown._on_signal(15, None)
+    shutdown.check(S.Execute, now=0.0)
+    shutdown.check(S.Stopping, now=1.0)
+    assert shutdown.check(S.Aborting, now=2.9) is None
+    assert shutdown.check(S.Aborting, now=3.0) == 1
+
+
+def test_second_signal_aborts_unless_already_at_rest_third_exits_now() -> None:
+    queue = RequestQueue()
+    shutdown = ShutdownSequence(queue, stop_timeout_s=30.0, abort_timeout_s=10.0)
+    shutdown._on_signal(15, None)
+    shutdown._on_signal(15, None)   # both before the tick saw either: the Stop goes first
+    assert shutdown.check(S.Execute, now=0.0) is None and _commands(queue) == ["stop", "abort"]
+    shutdown._on_signal(2, None)
+    assert shutdown.check(S.Aborting, now=0.1) == 1
+
+    queue = RequestQueue()
+    shutdown = ShutdownSequence(queue, stop_timeout_s=30.0, abort_timeout_s=10.0)
+    shutdown._on_signal(15, None)
+    shutdown.check(S.Execute, now=0.0)
+    shutdown._on_signal(15, None)
+    assert shutdown.check(S.Stopped, now=0.1) == 0 and _commands(queue) == ["stop"]
+
+
+# -- systemd --------------------------------------------------------------------------------------------
+def test_notifications_reach_the_socket_and_nothing_happens_without_one(tmp_path: Path) -> None:
+    path = tmp_path / "notify.sock"
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as sock:
+        sock.bind(str(path))
+        sock.settimeout(5.0)
+        notifier = SystemdNotifier({"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "2000000"})
+        assert notifier.enabled and notifier.watchdog_s == 1.0
+        notifier.ready("st: Stopped")
+        assert sock.recv(4096).decode().split("\n") == ["READY=1", "STATUS=st: Stopped", f"MAINPID={os.getpid()}"]
+        notifier.watchdog(10.0)
+        notifier.watchdog(10.5)   # not due yet
+        notifier.watchdog(11.0)
+        assert [sock.recv(64), sock.recv(64)] == [b"WATCHDOG=1", b"WATCHDOG=1"]
+        notifier.close()
+    quiet = SystemdNotifier({"WATCHDOG_USEC": "2000000", "WATCHDOG_PID": "1"})
+    assert not quiet.enabled and quiet.watchdog_s is None
+    quiet.ready("x")   # no socket: nothing, no error
+
+
+# -- device health ----------------------------------------------------------------------------------------
+def test_a_standing_fault_is_reported_once_and_its_end_too() -> None:
+    robot = SimUR5(SimClock(), name="robot")
+    robot.connect(1.0)
+    health = DeviceHealth({"robot": robot, "io": robot})
+    assert health.poll() == [] and health.roles == ["robot"]
+    robot.sim_protective_stop()
+    (change,) = health.poll()
+    assert change.role == "robot" and change.fault is not None and change.fault.code == "protective_stop"
+    assert health.poll() == [] and health.causes()[0].startswith("robot: protective stop")
+    robot.sim_unlock_protective_stop()
+    (gone,) = health.poll()
+    assert gone.fault is None and gone.previous is not None and health.causes() == []
+
+
+def test_a_health_check_that_raises_is_a_fault_of_that_device() -> None:
+    camera = create_autospec(SimUR5, instance=True)
+    camera.fault.side_effect = RuntimeError("driver crashed")
+    health = DeviceHealth({"camera": camera})
+    (change,) = health.poll()
+    assert isinstance(change.fault, DeviceFault) and change.fault.code == "health_check"
+    assert "RuntimeError: driver crashed" in change.fault.reason
+
+
+# -- HTTP in front of a stand-in backend ------------------------------------------------------------------
+class StandIn:
+    """Our own Backend protocol, answered by the test (the HTTP layer is what is under test here)."""
+
+    token_hint = "the token is in /nowhere"
+    sim = False
+
+    def __init__(self) -> None:
+        self.fail: Exception | None = None
+
+    def status(self) -> dict[str, Any]:
+        if self.fail is not None:
+            raise self.fail
+        return {"state": "Idle"}
+
+    def alarms(self) -> dict[str, Any]:
+        return {"active": [], "history": []}
+
+    def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]:
+        if self.fail is not None:
+            raise self.fail
+        return {"kind": kind, "origin": origin, **args}
+
+    def reload_check(self) -> dict[str, Any]:
+        return {"version": 1}
+
+
+@pytest.fixture
+def api() -> Iterator[tuple[ControlAPI, StandIn]]:
+    backend = StandIn()
+    server = ControlAPI(backend, "t" * 43, "127.0.0.1", 0).start()
+    yield server, backend
+    server.close()
+
+
+def _call(api: ControlAPI, method: str, path: str, body: bytes | None = None,
+          token: str | None = "t" * 43) -> tuple[int, Any]:
+    headers = {"Authorization": f"Bearer {token}"} if token else {}
+    request = urllib.request.Request(api.url.rstrip("/") + path, data=body, headers=headers, method=method)
+    try:
+        with urllib.request.urlopen(request, timeout=10) as response:
+            return response.status, json.loads(response.read())
+    except urllib.error.HTTPError as exc:
+        return exc.code, json.loads(exc.read() or b"{}")
+
+
+def test_the_http_layer_maps_errors_to_status_codes(api: tuple[ControlAPI, StandIn]) -> None:
+    server, backend = api
+    assert _call(server, "POST", "/api/command", b'{"command": "start"}') == (
+        200, {"kind": "command", "origin": "http 127.0.0.1", "command": "start"})
+    assert _call(server, "POST", "/api/command", b"x" * (64 * 1024 + 1))[0] == 400
+    assert _call(server, "PUT", "/api/command", b"{}")[0] == 405
+    assert _call(server, "POST", "/api/sim/hook", b'{"device": "robot", "hook": "protective_stop"}') == (
+        404, {"error": "/api/sim/hook is a test hook of simulated runs: start the daemon with --sim"})
+    backend.fail = TickThreadBusy("the tick thread did not take the request within 2 s")
+    assert _call(server, "POST", "/api/command", b'{"command": "start"}')[0] == 503
+    backend.fail = KeyError("surprise")
+    code, payload = _call(server, "GET", "/api/status", token=None)
+    assert code == 500 and "KeyError" in payload["error"]
+    backend.fail = None
+    assert _call(server, "GET", "/api/status", token=None) == (200, {"state": "Idle"})   # still serving
+
+
+def test_loopback_addresses() -> None:
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.10") and not is_loopback("cell-pc")
