@@ -31,7 +31,7 @@ import rerun as rr
 from py_trees.common import Status
 
 from cell.recording.columns import ColumnBatch
-from cell.tree.blackboard import Blackboard, json_value
+from cell.tree.blackboard import Blackboard, Journal, json_value
 
 if TYPE_CHECKING:
     from cell.tree.node import Node
@@ -94,7 +94,7 @@ class TreeLog:
         self._by_node: dict[int, WatchedTree] = {}
         self._pending: list[tuple[Node, Status]] = []
         self._current: dict[int, str] = {}       # id(node) -> latest status seen (for transition text)
-        self._journals: list[list[tuple[Blackboard, str]]] = []
+        self._journals: list[Journal] = []
         self._bb_last: dict[tuple[int, str], str] = {}
         self.enabled = True
 

@@ -17,7 +17,7 @@ from typing import Any
 
 from cell.alarms import AlarmLog, EventLog
 from cell.clock import SimClock, WallClock
-from cell.errors import CellError, SourceError, SourceErrors
+from cell.errors import SourceError, SourceErrors
 from cell.station.config import StationConfig, load_station_config
 from cell.station.devices import build_devices, build_world
 from cell.telemetry import Telemetry
@@ -42,6 +42,9 @@ class StationOptions:
     services: dict[str, Any] = field(default_factory=dict)        # application services (records, ...)
     substitutions: dict[str, str] = field(default_factory=dict)
     blackboard: dict[str, Any] = field(default_factory=dict)      # initial values on top of the station's
+    # A simulated world shared with other stations (a line, `cell.station.line`): with `sim`, the
+    # station builds its devices on it instead of on its own [sim] world, and does not step it.
+    world: World | None = None
 
 
 class Station:
@@ -58,6 +61,11 @@ class Station:
         self.telemetry = Telemetry()
         # Called after every tick with the station (the recorder, scenario invariants, the daemon's status).
         self.tick_listeners: list[Callable[[Station], None]] = []
+        # Called with the station time at the start of every tick, after the world advanced and before
+        # the tree, also on ticks without a tree (the daemon's): services that must keep answering
+        # whatever the tree does (a collision zone's arbiter). A skill's setup adds its service here
+        # through the ``pollers`` service.
+        self.pollers: list[Callable[[float], None]] = []
         self.world: World | None = None
         self.devices: dict[str, Device] = {}
         self.trees: dict[str, Tree] = {}
@@ -66,7 +74,7 @@ class Station:
         self.tick_count = 0
         self.context = TreeContext(clock=self.clock, devices=self.devices, services={
             "station": config, "alarms": self.alarms, "events": self.events, "telemetry": self.telemetry,
-            **options.services})
+            "pollers": self.pollers, **options.services})
 
     # -- building -------------------------------------------------------------------------------------
     @classmethod
@@ -79,8 +87,8 @@ class Station:
 
     def build(self) -> None:
         if self.options.sim:
-            self.world = build_world(self.config, self.clock, seed=self.options.seed,
-                                     overrides=self.options.sim_overrides)
+            self.world = self.options.world or build_world(self.config, self.clock, seed=self.options.seed,
+                                                           overrides=self.options.sim_overrides)
             self.context.services["world"] = self.world
         self.devices.update(build_devices(self.config, self.clock, world=self.world))
         self.tree = self.build_tree(None)
@@ -138,8 +146,11 @@ class Station:
 
     # -- running --------------------------------------------------------------------------------------
     def step_world(self) -> None:
-        if self.world is not None:
-            self.world.step(self.clock.now())
+        now = self.clock.now()
+        if self.world is not None and self.world is not self.options.world:
+            self.world.step(now)  # a shared world is stepped once per tick by its owner
+        for poll in self.pollers:
+            poll(now)
 
     def tick(self, tree: Tree | None = None) -> TickResult:
         """One station tick: the world advances to now, then the tree ticks once. A skill that raises is
@@ -149,14 +160,9 @@ class Station:
         self.step_world()
         try:
             result = tree.tick()
-        except (NodeError, DeviceFault, CellError) as exc:
-            self._tick_error(tree, exc)
-            result = FAILURE
         except Exception as exc:
-            from cell.tree.script import ScriptError
-
-            if not isinstance(exc, ScriptError):
-                raise
+            # NodeError (a skill raised), DeviceFault, a script error, or anything else: an alarm and a
+            # halted tree, never a dead station.
             self._tick_error(tree, exc)
             result = FAILURE
         self.tick_count += 1
@@ -198,4 +204,10 @@ class Station:
         return result
 
     def summary(self) -> Mapping[str, Any]:
-        return self.world.summary() if self.world is not None else {}
+        """The world's truth, plus what station services count (a service with ``run_summary()``)."""
+        summary: dict[str, Any] = dict(self.world.summary()) if self.world is not None else {}
+        for service in list(self.context.services.values()):
+            counts = getattr(service, "run_summary", None)
+            if callable(counts):
+                summary.update(counts())
+        return summary

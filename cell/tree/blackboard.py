@@ -18,11 +18,21 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from collections.abc import Mapping
 from typing import Any
 
 from cell.tree.ports import STR, PortType
 from devices.geometry import Pose
+
+
+Journal = deque  # deque[tuple[Blackboard, str]], bounded: see `new_journal`
+
+JOURNAL_LIMIT = 100_000
+
+
+def new_journal() -> deque[tuple[Blackboard, str]]:
+    return deque(maxlen=JOURNAL_LIMIT)
 
 
 class Blackboard:
@@ -43,8 +53,9 @@ class Blackboard:
         self._resolved: dict[str, tuple[Blackboard, str]] = {}
         self.enums: Mapping[str, int] = enums if enums is not None else (
             parent.enums if parent is not None else {})
-        # Shared by every scope of one tree: (scope, key) of each write, drained by the recorder.
-        self.journal: list[tuple[Blackboard, str]] | None = parent.journal if parent is not None else None
+        # Shared by every scope of one tree: (scope, key) of each write, drained by the recorder each
+        # tick. Bounded, so a run nobody records cannot grow it (the recorder also snapshots in full).
+        self.journal: Journal | None = parent.journal if parent is not None else None
 
     # -- where a key lives --------------------------------------------------------------------------
     def resolve(self, key: str) -> tuple[Blackboard, str]:

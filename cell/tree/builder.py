@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cell.errors import SourceError, SourceErrors
-from cell.tree.blackboard import Blackboard
+from cell.tree.blackboard import Blackboard, new_journal
 from cell.tree.document import TreeDocument, model_name_problem, port_name_problem
 from cell.tree.node import Binding, Conditions, Node, NodeError, TreeContext
 from cell.tree.ports import REQUIRED, STR, Port, is_blackboard_pointer, strip_pointer
@@ -491,7 +491,7 @@ def build_tree(doc: TreeDocument, registry: NodeRegistry, options: BuildOptions)
         root_scope = options.root_scope
     else:
         root_scope = Blackboard(name="", enums=enums)
-        root_scope.journal = []
+        root_scope.journal = new_journal()
     assert root_scope.journal is not None
     for key, value in options.initial.items():
         root_scope.set(key, value)

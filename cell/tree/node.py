@@ -205,20 +205,22 @@ class Node(Behaviour):
 
     def tick_status(self) -> TickResult:
         """The node's own tick (BT.CPP ``tick()``). Leaves: py-trees' initialise/update/terminate."""
-        if self.status is not RUNNING:
-            if self.ASYNC:
-                _halt_other_branches(self)
-            self.initialise()
         try:
+            if self.status is not RUNNING:
+                if self.ASYNC:
+                    _halt_other_branches(self)
+                self.initialise()
             status = self.update()
+            if status is not RUNNING:
+                if status is not SUCCESS and status is not FAILURE:
+                    raise NodeError(self, f"update() returned {status!r}; a leaf returns SUCCESS, FAILURE or RUNNING")
+                self.terminate(status)
         except NodeError:
             raise
         except Exception as exc:
+            # A skill's bug (in initialise, update or terminate) stops the tree with the node named, and
+            # the station turns it into an alarm; it never escapes as a bare traceback.
             raise NodeError(self, f"{type(exc).__name__}: {exc}") from exc
-        if status is not RUNNING:
-            if status is not SUCCESS and status is not FAILURE:
-                raise NodeError(self, f"update() returned {status!r}; a leaf returns SUCCESS, FAILURE or RUNNING")
-            self.terminate(status)
         return status
 
     def _tick_with_conditions(self, cond: Conditions) -> TickResult:
@@ -259,9 +261,19 @@ class Node(Behaviour):
             cond.on_halted.run(self.scope)
 
     def halt(self) -> None:
-        """BT.CPP ``halt()``: a leaf cancels its work through py-trees' ``terminate(INVALID)``."""
+        """BT.CPP ``halt()``: a leaf cancels its work through py-trees' ``terminate(INVALID)``.
+
+        A `terminate` that raises must not stop the halt of the rest of the tree (the next node may be the
+        one switching the hot air off): the error becomes an alarm and halting goes on.
+        """
         if self.status is RUNNING:
-            self.terminate(IDLE)
+            try:
+                self.terminate(IDLE)
+            except Exception as exc:
+                alarms = self.ctx.services.get("alarms")
+                if alarms is not None:
+                    alarms.raise_alarm(self.path, f"terminate raised {type(exc).__name__}: {exc}",
+                                       code="halt_failed", alarm_class="abort")
         self.reset_status()
 
     def reset_status(self) -> None:
