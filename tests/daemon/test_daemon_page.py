@@ -15,7 +15,14 @@ from typing import Any
 import pytest
 from daemon_kit import STATIONS, DaemonProcess, gate, to_stopped
 
-webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (pip install selenium)")
+import os  # noqa: E402
+
+# CI installs the browser and sets CELL_REQUIRE_BROWSER=1: there a missing browser is a failure, not a skip.
+REQUIRED = os.environ.get("CELL_REQUIRE_BROWSER") == "1"
+if REQUIRED:
+    import selenium.webdriver as webdriver
+else:
+    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (pip install selenium)")
 from selenium.common.exceptions import StaleElementReferenceException  # noqa: E402
 from selenium.webdriver.chrome.service import Service  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
@@ -23,6 +30,8 @@ from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 CHROMEDRIVER = shutil.which("chromedriver")
+if REQUIRED and (CHROMIUM is None or CHROMEDRIVER is None):
+    raise RuntimeError("CELL_REQUIRE_BROWSER=1 but chromium / chromedriver are not installed")
 pytestmark = pytest.mark.skipif(CHROMIUM is None or CHROMEDRIVER is None,
                                 reason="needs Debian's chromium and chromium-driver (apt-get install chromium "
                                        "chromium-driver)")
