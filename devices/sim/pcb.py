@@ -29,6 +29,7 @@ from devices.boards import BoardLayout, load_board_file
 from devices.factory import BuildContext, World, WorldContext
 from devices.geometry import Pose
 from devices.params import Params
+from devices.scara.sim_robot import SimulatedScara
 from devices.sim.pcb_optics import CameraSpec, LaserMount, SpotGeometry, laser_spots
 from devices.sim.pcb_render import (
     MATERIAL_INDEX,
@@ -48,6 +49,7 @@ _LASER_REF_SIGMA_MM = 0.3
 # Bayer filter leakage of 650 nm light into the green and blue channels: a bright spot turns white.
 _LASER_BGR = np.array([0.06, 0.12, 1.0], np.float32)
 _PSF_SIGMA_PX = 0.7              # the C270's lens blur, 1 sigma
+_ROBOT_KINDS = ("clearcore", "clearcore_sim", "scara_sim")
 
 
 @dataclass(frozen=True)
@@ -71,6 +73,11 @@ class PcbWorldConfig:
     grip_radius_mm: float = 1.0          # ... and this far off its centre
     noise_sigma: float = 2.0             # sensor noise, grey levels (1 sigma)
     vignetting: float = 0.2              # relative light loss in the image corners
+    # The end-effector's laser mounting errors are drawn from this seed when set, not from the
+    # world's: the same physical end-effector (and so one laser calibration file) over every run.
+    laser_mount_seed: int | None = None
+    board_arrives_s: float = 1.0         # the operator puts the board on the fixture at this time
+    board_input: str = "di7"             # the robot controller's input that reads true while a board is there
 
     @classmethod
     def from_params(cls, params: Params) -> PcbWorldConfig:
@@ -95,6 +102,7 @@ class PcbWorldConfig:
             power=las.get_float("power", d.lasers.power, positive=True),
             misalign_deg=las.get_float("misalign_deg", d.lasers.misalign_deg, min=0.0),
         )
+        mount_seed = las.get_int("mount_seed", None, min=0)
         las.finish()
         air = params.table("hot_air", {})
         hot_air = HotAirSpec(
@@ -110,7 +118,9 @@ class PcbWorldConfig:
             placement_error_mm=params.get_float("placement_error_mm", d.placement_error_mm, min=0.0),
             placement_yaw_deg=params.get_float("placement_yaw_deg", d.placement_yaw_deg, min=0.0),
             noise_sigma=params.get_float("noise_sigma", d.noise_sigma, min=0.0),
-            camera=camera, lasers=lasers, hot_air=hot_air,
+            camera=camera, lasers=lasers, hot_air=hot_air, laser_mount_seed=mount_seed,
+            board_arrives_s=params.get_float("board_arrives_s", d.board_arrives_s, min=0.0),
+            board_input=params.get_str("board_input", d.board_input),
         )
 
 
@@ -152,6 +162,8 @@ class PcbWorld(World):
             placements[c.ref] = (c.x_mm + float(jx), c.y_mm + float(jy), c.rotation_rad + float(ja))
         self.texture = BoardTexture(layout, placements, self.features, rng, px_per_mm=cfg.px_per_mm)
         drawn = cfg.lasers.rays(rng)      # drawn either way: the rest of the world stays the same
+        if laser_rays is None and cfg.laser_mount_seed is not None:
+            laser_rays = cfg.lasers.rays(np.random.default_rng(cfg.laser_mount_seed))
         self.laser_rays = laser_rays if laser_rays is not None else drawn
         self.components: dict[str, ComponentState] = {}
         for c in layout:
@@ -180,6 +192,7 @@ class PcbWorld(World):
         # Actuators and the tool.
         self._tool = Pose(cfg.board_origin_mm[0], cfg.board_origin_mm[1], cfg.board_z_mm + 300.0)
         self._pose_source: Callable[[], Pose] | None = None
+        self.robot: SimulatedScara | None = None    # built by `device` for a SCARA role (station runs)
         self.lasers_on = True
         self.exposure = 1.0                  # relative exposure of the camera (1: the diffuse light's white)
         self.hot_air_on = False
@@ -372,7 +385,10 @@ class PcbWorld(World):
         return self._carried
 
     def step(self, now: float) -> None:
-        """Advance heat and vacuum to station time `now` (seconds)."""
+        """Advance the robot, heat and vacuum to station time `now` (seconds)."""
+        if self.robot is not None:
+            self.robot.step(now)
+            self.robot.sim_set_input(self.config.board_input, now >= self.config.board_arrives_s)
         if self._last_step is None:
             self._last_step = now
             return
@@ -424,11 +440,25 @@ class PcbWorld(World):
     def device(self, ctx: BuildContext) -> Device:
         """The simulated device for a station role: its camera, tool I/O (hot air, lasers) or vacuum.
 
-        Picked by the role's name (``flange_camera``, ``tool_io``, ``vacuum``); the robot is the
-        SCARA simulator's, attached with `attach_pose_source`.
+        Picked by the role's name (``flange_camera``, ``tool_io``, ``vacuum``). A SCARA kind
+        (``clearcore``, ``clearcore_sim``, ``scara_sim``) is the stepped SCARA simulator, read from
+        the same table (its kinematics), stepped by the world and carrying the camera and nozzle;
+        its input `board_input` reads true once the board is on the fixture.
         """
         from devices.sim.pcb_devices import SimPcbCamera, SimPcbToolIO, SimPcbVacuum
 
+        if ctx.kind in _ROBOT_KINDS:
+            if self.robot is None:
+                robot = SimulatedScara.from_context(ctx)
+                if robot.signals().get(self.config.board_input) != "in":
+                    inputs = ", ".join(k for k, v in robot.signals().items() if v == "in")
+                    raise DeviceFault(ctx.role, f"[sim] board_input = {self.config.board_input!r} is not an input "
+                                                f"of the SCARA controller (inputs: {inputs})", code="config")
+                self.robot = robot
+                self.attach_pose_source(robot.tcp_pose)
+            else:
+                ctx.params.mark_read(*ctx.params.keys())
+            return self.robot
         role = ctx.role.lower()
         ctx.params.mark_read(*ctx.params.keys())    # the real device's settings do not apply here
         if "camera" in role:
@@ -453,6 +483,13 @@ class PcbWorld(World):
                 for ref, c in self.components.items()
             },
         }
+
+    def score_records(self, parts: list[dict[str, Any]]) -> dict[str, Any]:
+        """Grade the station's part records (one per component) against this world's truth
+        (`devices.sim.pcb_score`): ``cell run --sim`` adds it to the run's summary."""
+        from devices.sim.pcb_score import score_repair_records
+
+        return score_repair_records(self, parts)
 
 
 def build_world(ctx: WorldContext) -> PcbWorld:

@@ -1,0 +1,154 @@
+"""The repair job: which components to take off a board, where the station expects them, and the
+per-package figures (body height, hot-air profile) from the station's ``[job]`` table::
+
+    [job]
+    board = "pcb_demo_board.csv"        # the board file (docs/board-file.md)
+    board_origin_mm = [180.0, 180.0]    # nominal robot-frame position of the board's (0, 0) on the fixture
+    board_yaw_deg = 0.0                 # nominal rotation of the board's x axis
+    board_z_mm = 20.0                   # nominal height of the board's top surface
+    [job.heights_mm]                    # component body heights by package, mm
+    default = 1.0
+    "SOIC-8" = 1.5
+    [job.profiles]                      # hot-air dwell profiles by package (skills.pcb.profile)
+    default = "8:4, 1.5:9"
+
+`NextComponent` walks the components flagged ``remove`` in file order: each time it is ticked it
+starts a part record for the next one and puts where the station expects it on the blackboard; with
+none left it returns FAILURE (the end of a ``KeepRunningUntilFailure`` loop). How many were visited
+is the blackboard's ``index`` (the tree sets it to 0 when a board arrives), so a station that is
+stopped and started again goes on where it was, and a new board starts from the first component.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cell.tree.node import NodeError
+from cell.tree.ports import FLOAT, FLOATS, INT, STR, InOutPort, OutputPort
+from cell.tree.skill import Skill
+from cell.tree.status import FAILURE, SUCCESS, Status
+from devices.boards import BoardComponent, BoardLayout, load_board_file
+from devices.params import ConfigError, Params
+from skills.pcb.procedure import FAILURE_PORT
+from skills.pcb.profile import DwellProfile
+
+DEFAULT_HEIGHT_MM = 1.0
+DEFAULT_PROFILE = "8:4, 1.5:9"
+
+
+def _by_package(table: Params, what: str, read: Any) -> dict[str, Any]:
+    values: dict[str, Any] = {}
+    for key in list(table.keys()):
+        try:
+            values[key.upper()] = read(table, key)
+        except ValueError as exc:
+            if isinstance(exc, ConfigError):
+                raise
+            raise table.error(key, f"{what}: {exc}") from None
+    return values
+
+
+@dataclass(frozen=True)
+class BoardJob:
+    """The board, where it should lie, and what the station needs to know per package."""
+
+    layout: BoardLayout
+    board_file: Path
+    origin_mm: tuple[float, float]
+    yaw_rad: float
+    surface_z_mm: float
+    heights_mm: dict[str, float]
+    profiles: dict[str, DwellProfile]
+
+    @classmethod
+    def from_params(cls, job: Params, station_dir: Path) -> BoardJob:
+        board = job.get_path("board", base=station_dir)
+        layout = load_board_file(board)       # its errors name the board file's line and column
+        origin = job.get_floats("board_origin_mm", [0.0, 0.0], length=2)
+        yaw = math.radians(job.get_float("board_yaw_deg", 0.0, min=-360.0, max=360.0))
+        z = job.get_float("board_z_mm", 0.0)
+        heights = _by_package(job.table("heights_mm", {}), "height",
+                              lambda t, k: t.get_float(k, min=0.05, max=30.0))
+        profiles = _by_package(job.table("profiles", {}), "profile",
+                               lambda t, k: DwellProfile.parse(t.get_str(k)))
+        job.finish()
+        if not layout.to_remove():
+            raise job.error("board", f"{board}: no component is flagged for removal (remove = yes)")
+        return cls(layout, Path(board), (origin[0], origin[1]), yaw, z, heights, profiles)
+
+    def nominal_xy(self, c: BoardComponent) -> tuple[float, float]:
+        """Where the component is if the board lies exactly as the fixture holds it."""
+        cos, sin = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        return (self.origin_mm[0] + cos * c.x_mm - sin * c.y_mm, self.origin_mm[1] + sin * c.x_mm + cos * c.y_mm)
+
+    def height_mm(self, c: BoardComponent) -> float:
+        return self.heights_mm.get(c.package.upper(), self.heights_mm.get("DEFAULT", DEFAULT_HEIGHT_MM))
+
+    def profile(self, c: BoardComponent) -> DwellProfile:
+        fallback = self.profiles.get("DEFAULT", DwellProfile.parse(DEFAULT_PROFILE))
+        return self.profiles.get(c.package.upper(), fallback)
+
+
+def board_job(node: Any) -> BoardJob:
+    """The station's job, read once and shared (a bad ``[job]`` raises `ConfigError` with file and line)."""
+    station = node.ctx.services.get("station")
+    if station is None:
+        raise NodeError(node, "NextComponent needs a station with a [job] table (board = \"FILE.csv\")")
+    cached = station.extra.get("pcb_job")
+    if cached is None:
+        cached = BoardJob.from_params(station.table("job"), station.directory)
+        station.extra["pcb_job"] = cached
+    return cached
+
+
+class NextComponent(Skill):
+    """The next component of the repair job: starts its part record and outputs where it should be
+    (robot frame), its size, height and hot-air profile. FAILURE when every component was visited
+    (then it starts over, for the next board)."""
+
+    PORTS = (
+        OutputPort("part_id", STR, "{part_id}", "the component's part record"),
+        OutputPort("ref", STR, "{ref}", "reference designator"),
+        OutputPort("package", STR, "{package}", "package name from the board file"),
+        OutputPort("target", FLOATS, "{target}", "x;y: nominal centre in the robot frame, mm"),
+        OutputPort("size", FLOATS, "{size}", "w;h: body outline along its own axes, mm"),
+        OutputPort("nominal_z", FLOAT, "{nominal_z}", "nominal height of the board surface, mm"),
+        OutputPort("height_mm", FLOAT, "{height_mm}", "body height above the board, mm"),
+        OutputPort("profile", STR, "{profile}", "hot-air dwell profile for its package"),
+        InOutPort("index", INT, "{index}", "components of this board visited so far (0 when the board "
+                                           "arrives); counts the one it outputs"),
+        OutputPort("total", INT, "{total}", "components to remove from this board"),
+        FAILURE_PORT,
+    )
+    ASYNC = False
+
+    def setup(self, **kwargs: Any) -> None:
+        board_job(self)
+
+    def update(self) -> Status:
+        job = board_job(self)
+        todo = job.layout.to_remove()
+        index = self.get_input("index") if self.has_input("index") else 0
+        if index >= len(todo):
+            self.feedback_message = f"all {len(todo)} components of the board visited"
+            return FAILURE
+        if index < 0:
+            raise NodeError(self, f"index {index} is negative: set it to 0 when a board arrives")
+        c = todo[index]
+        index += 1
+        x, y = job.nominal_xy(c)
+        part_id = c.ref
+        records = self.ctx.services.get("records")
+        if records is not None:
+            part_id = records.begin(part_type=c.package or None, location=f"board:{c.ref}", ref=c.ref,
+                                    nominal_mm=[round(x, 3), round(y, 3)], board=str(job.board_file))
+        for name, value in (("part_id", part_id), ("ref", c.ref), ("package", c.package), ("target", [x, y]),
+                            ("size", [c.size_x_mm, c.size_y_mm]), ("nominal_z", job.surface_z_mm),
+                            ("height_mm", job.height_mm(c)), ("profile", str(job.profile(c))),
+                            ("index", index), ("total", len(todo)), ("failure", {})):
+            self.set_output(name, value)
+        self.log(f"component {index}/{len(todo)}: {c.ref} ({c.package}) expected at ({x:.2f}, {y:.2f}) mm")
+        return SUCCESS

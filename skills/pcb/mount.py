@@ -1,0 +1,100 @@
+"""The PCB repair end-effector as the station knows it: where the flange camera sits on the tool, what
+lens it has, and the laser calibration. Read once per station from its ``[calibration]`` table::
+
+    [calibration]
+    laser = "pcb_repair_laser.json"        # cell vision laser-calibrate (docs/laser-calibration.md)
+    camera_offset_mm = [0.0, -40.0, 140.0] # optical centre in the tool frame (hand-eye), mm
+    camera_mount_yaw_deg = 0.0             # camera x axis from the tool x axis, about the tool z axis
+    camera_dfov_deg = 55.0                 # diagonal field of view (Logitech C270 datasheet)
+
+The tool point is the hot-air nozzle's tip; the camera looks straight down (paper 2.1: camera and
+lasers fixed on the end-effector). Image x runs along the tool's x axis and image y against its y
+axis (`skills.vision.ibvs.looking_down_rotation`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cell.tree.node import Node
+from devices.geometry import Pose
+from devices.params import Params
+from skills.vision.ibvs import CameraIntrinsics, looking_down_rotation
+from skills.vision.laser import LaserCalibration, load_calibration
+
+
+def tool_yaw(pose: Pose) -> float:
+    """The tool's rotation about the vertical (a SCARA's t1 + t2)."""
+    r = pose.rotation_matrix()
+    return math.atan2(float(r[1, 0]), float(r[0, 0]))
+
+
+@dataclass(frozen=True)
+class EndEffector:
+    """Camera mounting, lens and laser calibration of the station's end-effector."""
+
+    camera_offset_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mount_yaw_rad: float = 0.0
+    dfov_deg: float = 55.0
+    laser_file: Path | None = None
+    laser: LaserCalibration | None = field(default=None, compare=False)
+
+    @classmethod
+    def from_params(cls, table: Params, station_dir: Path) -> EndEffector:
+        d = cls()
+        offset = table.get_floats("camera_offset_mm", list(d.camera_offset_mm), length=3)
+        yaw = math.radians(table.get_float("camera_mount_yaw_deg", 0.0, min=-360.0, max=360.0))
+        dfov = table.get_float("camera_dfov_deg", d.dfov_deg, min=1.0, max=170.0)
+        laser_file = table.get_path("laser", None, base=station_dir)
+        # A bad file is reported by its own path, line and key.
+        laser = load_calibration(laser_file) if laser_file is not None else None
+        return cls((offset[0], offset[1], offset[2]), yaw, dfov, laser_file, laser)
+
+    def intrinsics(self, resolution: tuple[int, int]) -> CameraIntrinsics:
+        return CameraIntrinsics.from_diagonal_fov(resolution[0], resolution[1], self.dfov_deg)
+
+    def camera_centre(self, tool: Pose) -> tuple[float, float, float]:
+        """The optical centre in the robot frame, mm."""
+        c = tool.position() + tool.rotation_matrix() @ np.asarray(self.camera_offset_mm, float)
+        return (float(c[0]), float(c[1]), float(c[2]))
+
+    def camera_rotation(self, tool: Pose) -> np.ndarray:
+        """Camera-to-robot rotation (columns: the camera axes) at this tool pose."""
+        return looking_down_rotation(tool_yaw(tool), self.mount_yaw_rad)
+
+    def point_xy(self, tool: Pose, point: str) -> tuple[float, float]:
+        """Where the camera's optical axis (``camera``) or the nozzle (``tool``) is, robot frame."""
+        if point == "tool":
+            return (tool.x, tool.y)
+        c = self.camera_centre(tool)
+        return (c[0], c[1])
+
+    def height_offset(self, point: str) -> float:
+        """How far above the tool point the chosen point is (the camera looks straight down)."""
+        return self.camera_offset_mm[2] if point == "camera" else 0.0
+
+    def require_laser(self) -> LaserCalibration:
+        if self.laser is None:
+            raise ValueError("the station has no laser calibration: set [calibration] laser = \"FILE.json\" "
+                             "(cell vision laser-calibrate)")
+        return self.laser
+
+
+def end_effector(node: Node) -> EndEffector:
+    """The station's end-effector, read once and shared by its skills; defaults outside a station.
+
+    A bad ``[calibration]`` value raises `ConfigError` naming the file, line and key (from a skill's
+    ``setup()``, so the station does not start)."""
+    station: Any = node.ctx.services.get("station")
+    if station is None:
+        return EndEffector()
+    cached = station.extra.get("pcb_end_effector")
+    if cached is None:
+        cached = EndEffector.from_params(station.table("calibration"), station.directory)
+        station.extra["pcb_end_effector"] = cached
+    return cached
