@@ -59,7 +59,11 @@ class AlarmLog:
             raise ValueError(f"alarm class must be one of {ALARM_CLASSES}, got {alarm_class!r}")
         with self._lock:
             for alarm in self._alarms:
-                if alarm.active and alarm.source == source and alarm.code == code and alarm.reason == reason:
+                # One active alarm per source and code: a fault that repeats (a move refused again with
+                # other coordinates) updates it instead of flooding the operator with copies.
+                if alarm.active and alarm.source == source and alarm.code == code:
+                    alarm.reason = reason
+                    alarm.data.update(data)
                     return alarm
             alarm = Alarm(self._next, source, reason, code, alarm_class, self._now(), data=dict(data))
             self._next += 1

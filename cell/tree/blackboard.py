@@ -25,7 +25,6 @@ from typing import Any
 from cell.tree.ports import STR, PortType
 from devices.geometry import Pose
 
-
 Journal = deque  # deque[tuple[Blackboard, str]], bounded: see `new_journal`
 
 JOURNAL_LIMIT = 100_000

@@ -265,7 +265,7 @@ def test_the_blackboard_journal_does_not_grow_without_a_recorder(tmp_path: Path)
                                              '<WaitForDigitalInput signal="digital_in6"/></Sequence></BehaviorTree>',
                                    "n = 0\n")
     _produce(station, controller)
-    assert station.tree is not None and station.tree.blackboard.journal == []
+    assert station.tree is not None and not station.tree.blackboard.journal
 
 
 def test_an_installed_version_keeps_the_blackboard_except_what_the_file_changed(tmp_path: Path) -> None:

@@ -7,6 +7,7 @@ when either is missing.
 
 from __future__ import annotations
 
+import os
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,8 +15,6 @@ from typing import Any
 
 import pytest
 from daemon_kit import STATIONS, DaemonProcess, gate, to_stopped
-
-import os  # noqa: E402
 
 # CI installs the browser and sets CELL_REQUIRE_BROWSER=1: there a missing browser is a failure, not a skip.
 REQUIRED = os.environ.get("CELL_REQUIRE_BROWSER") == "1"
