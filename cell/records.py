@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import os
 import sqlite3
@@ -28,6 +29,11 @@ from typing import Any
 
 from cell.errors import CellError
 from cell.tree.blackboard import json_value
+
+# Runs opened by this process: two opened within one second (a station restarted in the same process,
+# as the scenario runner does) must still get different run ids, or the second would not mark the
+# first one's unfinished parts interrupted.
+_RUNS_IN_PROCESS = itertools.count(1)
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS parts (
@@ -137,7 +143,7 @@ class PartRecords:
             self._db.executescript(SCHEMA)
         except (sqlite3.Error, OSError) as exc:
             raise CellError(f"part records {self.path}: {exc}") from None
-        self.run_id = f"{station}-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
+        self.run_id = f"{station}-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}-{next(_RUNS_IN_PROCESS)}"
         with self._tx() as db:
             db.execute("INSERT OR REPLACE INTO runs VALUES (?, ?, ?, ?, ?)",
                        (self.run_id, station, time.time(), int(sim), _dumps(run_info or {})))

@@ -45,7 +45,7 @@ from devices.interfaces import Frame
 from devices.params import Params
 from devices.parts import HoleSpec, PartGeometry
 from devices.scara.adapter import ClearCoreScara, read_link_settings
-from devices.scara.sim_controller import SimulatedClearCore
+from devices.scara.sim_controller import CONTROLLER_TO_HOST, LineFaults, SimulatedClearCore
 from devices.scara.sim_robot import SimulatedScara
 from devices.sim.nullmodem import NullModem
 from devices.sim.render import PlacedPart
@@ -290,6 +290,7 @@ class _SerialScara:
         self.baud = settings.baud
         self.modem: NullModem | None = None
         self.controller: SimulatedClearCore | None = None
+        self.faults = LineFaults()        # wire faults a scenario arms (sim_garble_replies)
         # An unopened pyserial port: the adapter opens it once the null modem exists.
         self.port = serial.Serial()
         self.robot = ClearCoreScara(self.port, name=ctx.role, config=settings.config, baud=settings.baud,
@@ -299,7 +300,7 @@ class _SerialScara:
 
     def _start(self) -> None:
         self._stop()
-        self.modem = NullModem(baud=self.baud)
+        self.modem = NullModem(baud=self.baud, manipulator=self.faults)
         self.controller = SimulatedClearCore(self.modem.port_b, baud=self.baud, name=self.robot.name)
         self.controller.start()
         self.port.port = self.modem.port_a
@@ -569,6 +570,24 @@ class ScaraCellWorld(World):
         return self.max_parts > 0 and len(self.placements) >= self.max_parts and not holding
 
     # -- test hooks -------------------------------------------------------------------------------------------
+    def sim_link_silent(self, silent: bool = True) -> None:
+        """Serial link only: nothing comes back from the controller (it hangs, or the cable is pulled)
+        until called again with False."""
+        modem = self._serial.modem if self._serial is not None else None
+        if modem is None:
+            raise RuntimeError("sim_link_silent needs [sim] link = \"serial\" and a connected robot")
+        if silent:
+            modem.silence(CONTROLLER_TO_HOST)
+        else:
+            modem.restore()
+
+    def sim_garble_replies(self, count: int = 1) -> None:
+        """Serial link only: the controller's next `count` replies arrive as line noise."""
+        if self._serial is None:
+            raise RuntimeError("sim_garble_replies needs [sim] link = \"serial\"")
+        for _ in range(max(0, int(count))):
+            self._serial.faults.garbage_next(CONTROLLER_TO_HOST)
+
     def sim_remove_hole(self) -> None:
         """The plate in region B (and every later one) has no round hole: a wrong plate was put down."""
         self._round_hole = False

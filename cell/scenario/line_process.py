@@ -1,0 +1,176 @@
+"""A line's stations as one scenario process: several stations ticking together on one clock and one
+simulated world (`cell.station.line`), as ``cell run LINE --sim`` runs them.
+
+A line runs without the PackML lifecycle (the daemon runs one station), so a line scenario uses no
+commands, signals or restarts; everything else works across the stations: devices are named
+``STATION.ROLE`` (``scara.io``, ``ur5.robot``), so signals read ``ur5.robot.digital_out0`` and hooks
+name ``device = "scara.io"``; alarms come from every station, their source prefixed with the
+station's key; each station keeps its own part records (their counts add up).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from cell.alarms import Alarm, Event
+from cell.clock import SimClock
+from cell.errors import CellError
+from cell.records import PartRecord, PartRecords
+from cell.scenario.process import Observers, close_devices
+from cell.station.config import StationConfig
+from cell.station.line import Line, LineConfig, LineOptions
+from cell.tree.registry import NodeRegistry
+from cell.tree.status import RUNNING, TickResult
+from cell.tree.tree import Tree
+from devices.base import Device
+from devices.factory import World
+
+
+class LineProcess:
+    def __init__(self, config: LineConfig, registry: NodeRegistry, clock: SimClock, db_dir: Path,
+                 observers: Observers, *, seed: int | None, sim_overrides: dict[str, Any],
+                 blackboard: dict[str, dict[str, Any]], record_path: Path | None = None) -> None:
+        self.clock = clock
+        self.alive = True
+        self.tree_result: TickResult = RUNNING
+        self.controller = None
+        self.shutdown = None
+        self._records: dict[str, PartRecords] = {}
+
+        def services(key: str, station: StationConfig) -> dict[str, Any]:
+            self._records[key] = PartRecords(db_dir / f"{key}.sqlite", station.name, clock=clock, sim=True,
+                                             run_info={"line": config.name, "station": key})
+            return {"records": self._records[key]}
+
+        self.line = line = Line(config, registry, LineOptions(sim=True, seed=seed, sim_overrides=sim_overrides,
+                                                              services=services, blackboard=blackboard))
+        line.clock = clock    # the scenario's clock: events and checks run on it
+        self.recorders: list[Any] = []
+        try:
+            line.build()
+            for key, station in line.stations.items():
+                station.events.subscribe(_events_of(key, observers))
+                station.alarms.subscribe(_alarms_of(key, observers))
+            line.connect()
+            if record_path is not None:
+                self.recorders = self._recorders(record_path)
+        except BaseException:
+            self._close_all()
+            raise
+        self.devices: dict[str, Device] = {f"{key}.{role}": device for key, station in line.stations.items()
+                                           for role, device in station.devices.items()}
+
+    def _recorders(self, base: Path) -> list[Any]:
+        from cell.recording.options import RecordingOptions, SinkOptions
+        from cell.recording.recorder import Recorder
+
+        found = []
+        for key, station in self.line.stations.items():
+            sinks = SinkOptions(record=base.with_name(f"{base.stem}-{key}{base.suffix or '.rrd'}"))
+            found.append(Recorder.attach(station, RecordingOptions.from_table(station.config.table("recording"),
+                                                                              sinks)))
+        return found
+
+    # -- what the runner reads ---------------------------------------------------------------------------
+    @property
+    def world(self) -> World | None:
+        return self.line.world
+
+    @property
+    def hook_world(self) -> Any:
+        return self.line.world
+
+    @property
+    def records(self) -> LineProcess:
+        """Stands in for one station's `PartRecords` where the runner reads records: `parts()`."""
+        return self
+
+    def parts(self) -> list[PartRecord]:
+        found = [p for records in self._records.values() for p in records.parts()]
+        return sorted(found, key=lambda p: (p.started_station, p.id))
+
+    def summary(self) -> dict[str, Any]:
+        """The world's truth, the stations' counts added up, and each station's own (`Line.summary`)."""
+        return self.line.summary()
+
+    def trees(self) -> list[Tree]:
+        return [tree for station in self.line.stations.values() for tree in station.trees.values()]
+
+    def state(self) -> None:
+        return None
+
+    def state_name(self) -> str | None:
+        return None
+
+    def active_node(self) -> str:
+        busy = []
+        for key, station in self.line.stations.items():
+            chain = station.tree.active_path() if station.tree is not None else []
+            if chain:
+                busy.append(f"{key}: {chain[-1].path}")
+        return "; ".join(busy)
+
+    def active_alarms(self) -> list[Alarm]:
+        return [_alarm_of(alarm, key) for key, station in self.line.stations.items()
+                for alarm in station.alarms.active()]
+
+    # -- what the runner does ----------------------------------------------------------------------------
+    def tick(self) -> None:
+        results = self.line.tick()
+        ended = [result for result in results.values() if result is not RUNNING]
+        if ended:
+            self.tree_result = ended[0]
+
+    def command(self, name: str, origin: str) -> dict[str, Any]:
+        raise CellError("a line runs without the PackML lifecycle: no commands")
+
+    def acknowledge(self, code: str | None, origin: str) -> int:
+        count = 0
+        for station in self.line.stations.values():
+            for alarm in station.alarms.active():
+                if code is None or alarm.code == code:
+                    count += station.alarms.acknowledge(alarm.id)
+        return count
+
+    def exit_code(self) -> int | None:
+        return None
+
+    def exit(self) -> list[str]:
+        raise CellError("a line runs without the daemon: it does not exit on a signal")
+
+    def kill(self) -> None:
+        raise CellError("a line runs without the daemon: no kill and restart")
+
+    def close(self) -> None:
+        """The end of the scenario: trees halted, devices closed, recordings and records closed."""
+        self.alive = False
+        self._close_all()
+
+    def _close_all(self) -> None:
+        try:
+            self.line.close()
+        finally:
+            for station in self.line.stations.values():
+                close_devices(station.devices)
+            for recorder in self.recorders:
+                recorder.close()
+            self.recorders = []
+            for records in self._records.values():
+                records.close()
+            self._records = {}
+
+
+def _events_of(key: str, observers: Observers) -> Callable[[Event], None]:
+    return lambda event: observers.on_event(Event(event.time, f"{key}/{event.source}", event.message, event.kind))
+
+
+def _alarms_of(key: str, observers: Observers) -> Callable[[Alarm], None]:
+    return lambda alarm: observers.on_alarm(_alarm_of(alarm, key))
+
+
+def _alarm_of(alarm: Alarm, key: str) -> Alarm:
+    """The alarm as the line reports it: its source prefixed with the station's key."""
+    return replace(alarm, source=f"{key}.{alarm.source}")
