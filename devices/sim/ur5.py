@@ -81,6 +81,7 @@ class SimUR5:
         self._pose = self.kinematics.forward(self._q)
         self._joints_fresh = True
         self._branch: tuple[float, float, float] | None = None   # IK branch followed during linear moves
+        self._line_q0 = self._q.copy()                             # joints at the start of that move
         self._now = clock.now()
         self._motion: JointMotion | LinearMotion | None = None
         self._status: OpStatus[None] | None = None
@@ -157,10 +158,10 @@ class SimUR5:
 
     def joint_positions(self) -> tuple[float, ...]:
         if not self._joints_fresh:
-            # Linear moves keep the exact tool pose; joints follow by IK on demand (cheaper per tick).
-            if self._branch is None:
-                self._branch = self.kinematics.branch_of(self._q)
-            q = self.kinematics.follow(self._pose, self._q, self._branch)
+            # Linear moves keep the exact tool pose; joints come from IK on demand (cheaper per tick),
+            # always from the joints the move started with on the branch it started on, so whether and
+            # how often someone reads them (the recorder) cannot change the trajectory that follows.
+            q = self.kinematics.follow(self._pose, self._line_q0, self._branch)
             if q is not None:
                 self._q = q
             self._joints_fresh = True
@@ -223,6 +224,8 @@ class SimUR5:
             self._pose = motion.pose_at(now)
             self._joints_fresh = False
         if motion.done(now):
+            if not isinstance(motion, JointMotion):
+                self.joint_positions()   # the joints at rest, whatever was read on the way
             self._motion = None
             status, self._status = self._status, None
             if status is not None and not motion.stopping:
@@ -310,6 +313,9 @@ class SimUR5:
 
     def _start(self, motion: JointMotion | LinearMotion, description: str) -> OpStatus[None]:
         status: OpStatus[None] = OpStatus(description)
+        if isinstance(motion, LinearMotion):
+            self._line_q0 = np.asarray(self.joint_positions(), dtype=float)
+            self._branch = self.kinematics.branch_of(self._line_q0)
         self._motion = motion
         self._status = status
         if motion.length == 0.0:

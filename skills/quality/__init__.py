@@ -1,0 +1,20 @@
+"""Quality-control skills of the UR5 station of seed 004: locate, measure, route, and record parts.
+
+`LocatePart` (flange camera), `MeasurePart` (fixed camera over the backlight), `AcceptOrReject`
+(storage slot or reject bin), and the record keepers `RecordPartStep`, `FinishPart`, `PartLost`.
+Registered through the ``cell.skills`` entry point ``quality``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def register(registry: Any) -> None:
+    from skills.quality.accept_or_reject import AcceptOrReject
+    from skills.quality.locate_part import LocatePart
+    from skills.quality.measure_part import MeasurePart
+    from skills.quality.part_steps import FinishPart, PartLost, RecordPartStep
+
+    for cls in (LocatePart, MeasurePart, AcceptOrReject, RecordPartStep, FinishPart, PartLost):
+        registry.register(cls, origin="skills.quality")
