@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from cell.cli.main import CommandSet
@@ -29,6 +30,10 @@ def register(cli: CommandSet) -> None:
     p.add_argument("--db", default=None, metavar="PATH", help="part record database (default: per station "
                                                                 "under the data directory)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="initial blackboard value")
+    p.add_argument("--job", action="append", default=[], metavar="KEY=VALUE",
+                   help="replace a value of the station's [job] table for this run")
+    p.add_argument("--board", default=None, metavar="FILE", help="the job's board file: --job board=FILE, and "
+                                                                 "with --sim the simulated world's board too")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     p.add_argument("--quiet", action="store_true", help="no progress line on a terminal")
     from cell.recording.cli import add_recording_arguments
@@ -45,10 +50,32 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise CellError("--parts must be at least 1")
     if args.parts is not None and not args.sim:
         raise CellError("--parts counts simulated parts: use it with --sim")
+    from cell.station.line import find_line
+
+    line = find_line(args.station)
+    if line is not None:   # a line file: its stations tick together (cell/cli/line_run.py)
+        from cell.cli.line_run import run_line
+
+        return run_line(args, line)
     config = load_station_config(args.station)
     overrides: dict[str, Any] = {}
     if args.parts is not None:
         overrides["parts"] = args.parts
+    try:
+        job = parse_set(args.job)
+    except CellError as exc:
+        raise CellError(str(exc).replace("--set", "--job", 1)) from None
+    if args.board is not None:
+        board = Path(args.board).expanduser()
+        if not board.is_file():
+            raise CellError(f"--board {args.board}: no such file")
+        job["board"] = str(board.resolve())
+        if args.sim:
+            overrides["board"] = job["board"]
+    if job:
+        # A [job] table the file lacks is added; the skills read it as if it were written there.
+        table = config.params.data.get("job")
+        config.params.data["job"] = {**(table if isinstance(table, dict) else {}), **job}
     from cell.records import PartRecords, default_db_path
 
     db_path = args.db or default_db_path(config.name, sim=args.sim)
@@ -74,7 +101,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         world = station.world
         finished = getattr(world, "finished", None)
         max_sim = args.max_sim_s if args.max_sim_s is not None else (None if args.parts else 600.0)
-        result = station.run(until=(lambda s: bool(finished())) if callable(finished) else None,
+        result = station.run(until=_until_done(finished, records) if callable(finished) else None,
                              max_sim_s=max_sim, on_tick=progress.update)
     finally:
         progress.done()
@@ -87,6 +114,10 @@ def cmd_run(args: argparse.Namespace) -> int:
                                else "RUNNING", "sim": args.sim}
     summary.update(station.summary())
     summary.update(_record_summary(records, interrupted))
+    # A simulated world that can grade the part records against its truth does (errors, mismatches).
+    score = getattr(station.world, "score_records", None)
+    if callable(score):
+        summary.update(score([p.to_json() for p in records.parts(run_id=records.run_id)]))
     records.close()
     summary.update({"sim_time_s": round(station.clock.now(), 3), "wall_time_s": round(wall, 3),
                     "ticks": station.tick_count,
@@ -126,6 +157,21 @@ class _Progress:
             print(file=sys.stderr)
 
 
+def _until_done(finished: Any, records: Any, grace_s: float = 30.0) -> Any:
+    """The world's job is done and no part record is left open: a world sees the last part land a
+    moment before the station finishes its record. At most `grace_s` of station time is given."""
+    done_at: list[float] = []
+
+    def until(station: Station) -> bool:
+        if not finished():
+            return False
+        now = station.clock.now()
+        if not done_at:
+            done_at.append(now)
+        return now - done_at[0] >= grace_s or not records.parts(run_id=records.run_id, status="in_progress")
+    return until
+
+
 def _record_summary(records: Any, interrupted: list[Any]) -> dict[str, Any]:
     """Counts and cycle times of this run, from the part records (the truth a person can query later)."""
     parts = records.parts(run_id=records.run_id)
@@ -137,5 +183,7 @@ def _record_summary(records: Any, interrupted: list[Any]) -> dict[str, Any]:
             return None
         return round(cycle[min(len(cycle) - 1, round(q * (len(cycle) - 1)))], 3)
 
-    return {"records": len(parts), "records_done": len(done), "records_interrupted": len(interrupted),
+    return {"accepted": sum(1 for p in done if p.verdict == "accept"),
+            "rejected": sum(1 for p in done if p.verdict == "reject"),
+            "records": len(parts), "records_done": len(done), "records_interrupted": len(interrupted),
             "cycle_time_s": {"median": pct(0.5), "p95": pct(0.95)}, "db": str(records.path)}

@@ -20,6 +20,7 @@ from cell.clock import SimClock, WallClock
 from cell.errors import SourceError, SourceErrors
 from cell.station.config import StationConfig, load_station_config
 from cell.station.devices import build_devices, build_world
+from cell.station.services import start_services
 from cell.telemetry import Telemetry
 from cell.tree.builder import BuildOptions, build_tree
 from cell.tree.document import load_document
@@ -63,8 +64,8 @@ class Station:
         self.tick_listeners: list[Callable[[Station], None]] = []
         # Called with the station time at the start of every tick, after the world advanced and before
         # the tree, also on ticks without a tree (the daemon's): services that must keep answering
-        # whatever the tree does (a collision zone's arbiter). A skill's setup adds its service here
-        # through the ``pollers`` service.
+        # whatever the tree does (a collision zone's arbiter). A station service adds itself here
+        # through the ``pollers`` service (`cell.station.services`).
         self.pollers: list[Callable[[float], None]] = []
         self.world: World | None = None
         self.devices: dict[str, Device] = {}
@@ -91,6 +92,7 @@ class Station:
                                                            overrides=self.options.sim_overrides)
             self.context.services["world"] = self.world
         self.devices.update(build_devices(self.config, self.clock, world=self.world))
+        start_services(self.context)   # plugged-in services (a collision zone's arbiter): cell.station.services
         self.tree = self.build_tree(None)
 
     def build_tree(self, tree_id: str | None) -> Tree:

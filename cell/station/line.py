@@ -1,0 +1,353 @@
+"""A line: several stations ticking together on one clock, in one process, on one simulated world.
+
+A line file (``trees/NAME.toml`` with a ``[line]`` table instead of a ``[station]`` table) names its
+stations and the digital I/O wiring between them::
+
+    [line]
+    description = "UR5 quality station between the SCARA's unloading section and the AMR"
+    tick_hz = 50                              # every station ticks at the line's rate
+
+    [line.stations]                           # key = station file (a name in trees/, or a path
+    ur5 = "line_ur5"                          # relative to this file)
+    scara = "line_scara"
+
+    [line.wires]                              # input = { from = output, delay_s, jitter_s }
+    "scara.in2" = { from = "ur5.digital_out0", delay_s = 0.02 }   # each input is wired once
+
+    [sim]                                     # the simulated world all the stations share
+    world = "zone_line"
+    seed = 1
+
+Each tick the shared world advances once (robots, parts, the wires' deliveries), then every station
+ticks in the file's order: its pollers (a zone's arbiter), then its tree. With ``--sim`` the world is
+a `LineWorld` from the ``cell.worlds`` entry points: it builds every station's devices (through
+`station_world`) and runs the wires (`connect`), so a station's own ``[sim]`` table is not used. On
+real devices the wires are copper; the line file still states them, so that what depends on both
+ends (a collision zone's bits, its round trip against ``settle_s``) is checked before anything moves:
+every station gets a ``line`` service (`LineInfo`) its skills check themselves against.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+from cell.clock import SimClock, WallClock
+from cell.errors import CellError, ConfigError
+from cell.station.config import SimSpec, StationConfig, find_station, load_station_config
+from cell.station.devices import world_factory
+from cell.station.runtime import Station, StationOptions
+from cell.tree.registry import NodeRegistry
+from cell.tree.status import RUNNING, TickResult
+from devices.factory import World, WorldContext
+from devices.params import Params, TomlSource
+
+log = logging.getLogger("cell.line")
+
+LINE_TABLES = ("line", "sim", "recording")
+
+
+@dataclass(frozen=True)
+class WireSpec:
+    """One wire of the line: `source`.`output` drives `dest`.`input` after `delay_s` (+ up to `jitter_s`)."""
+
+    source: str
+    output: str
+    dest: str
+    input: str
+    delay_s: float = 0.0
+    jitter_s: float = 0.0
+    line: int | None = None
+
+
+@dataclass
+class LineConfig:
+    name: str
+    path: Path
+    description: str
+    tick_hz: float
+    stations: dict[str, StationConfig]
+    wires: list[WireSpec]
+    sim: SimSpec
+    params: Params
+    source: TomlSource
+
+    def wire_error(self, wire: WireSpec, message: str) -> ConfigError:
+        return ConfigError(f"line.wires.{wire.dest}.{wire.input}: {message}", path=self.path, line=wire.line)
+
+
+def is_line_file(path: str | Path) -> bool:
+    """True when the TOML file at `path` is a line file (it has a ``[line]`` table)."""
+    try:
+        return "line" in TomlSource(path).data
+    except ConfigError:
+        return False
+
+
+def find_line(name_or_path: str) -> Path | None:
+    """The line file `name_or_path` names, or None when it names a station (or nothing)."""
+    try:
+        path = find_station(name_or_path)
+    except CellError:
+        return None
+    return path if is_line_file(path) else None
+
+
+def load_line_config(path: str | Path) -> LineConfig:
+    source = TomlSource(path)
+    top = source.params()
+    for key in top.data:
+        if key not in LINE_TABLES:
+            raise top.error(key, f"unknown table in a line file (line tables: {', '.join(LINE_TABLES)}; a "
+                                 "station's own tables belong in its station file)")
+    line = top.table("line")
+    path = Path(path)
+    name = line.get_str("name", path.stem)
+    description = line.get_str("description", "")
+    tick_hz = line.get_float("tick_hz", 50.0, min=1.0, max=2000.0)
+    table = line.table("stations")
+    stations: dict[str, StationConfig] = {}
+    for key in list(table.keys()):
+        ref = table.get_str(key)
+        if "." in key:
+            raise table.error(key, "a station key names the station in wires as KEY.SIGNAL: no dots")
+        target = ref if not (ref.endswith(".toml") or "/" in ref) else str((path.parent / ref).resolve())
+        try:
+            stations[key] = load_station_config(target)
+        except ConfigError:
+            raise
+        except CellError as exc:
+            raise table.error(key, str(exc)) from None
+    if not stations:
+        raise line.error("stations", "a line needs at least one station")
+    wires = _read_wires(line.table("wires", {}), stations, source)
+    line.finish()
+    sim_table = top.table("sim", {})
+    world = sim_table.get_str("world", None)
+    seed = sim_table.get_int("seed", 1)
+    sim_rest = Params({k: v for k, v in sim_table.data.items() if k not in ("world", "seed")}, source=source,
+                      prefix=("sim",))
+    return LineConfig(name=name, path=path, description=description, tick_hz=tick_hz, stations=stations,
+                      wires=wires, sim=SimSpec(world, seed, sim_rest), params=top, source=source)
+
+
+def _endpoint(table: Params, key: str, text: str, stations: Mapping[str, StationConfig]) -> tuple[str, str]:
+    station, dot, signal = text.partition(".")
+    if not dot or not signal:
+        raise table.error(key, f"expected STATION.SIGNAL, got {text!r}")
+    if station not in stations:
+        raise table.error(key, f"no station {station!r} in line.stations (stations: {', '.join(stations)})")
+    return station, signal
+
+
+def _read_wires(table: Params, stations: Mapping[str, StationConfig], source: TomlSource) -> list[WireSpec]:
+    wires: list[WireSpec] = []
+    for key in list(table.keys()):
+        dest, input_ = _endpoint(table, key, key, stations)
+        entry = table.table(key)
+        src, output = _endpoint(entry, "from", entry.get_str("from"), stations)
+        if src == dest:
+            raise entry.error("from", "a line wire joins two stations; a station's own wiring is its business")
+        delay = entry.get_float("delay_s", 0.0, min=0.0)
+        jitter = entry.get_float("jitter_s", 0.0, min=0.0)
+        entry.finish()
+        wires.append(WireSpec(src, output, dest, input_, delay, jitter,
+                              source.line_of(["line", "wires", key])))
+    return wires
+
+
+class LineInfo:
+    """The ``line`` service of a station in a line: the wires, and the other stations' tables."""
+
+    def __init__(self, config: LineConfig, station: str) -> None:
+        self.config = config
+        self.station = station
+        self.path = config.path
+        self.tick_s = 1.0 / config.tick_hz
+
+    @property
+    def wires(self) -> list[WireSpec]:
+        return list(self.config.wires)
+
+    def wire_from(self, station: str, output: str) -> WireSpec | None:
+        """The first wire `station`.`output` drives (an output may drive several inputs)."""
+        return next((w for w in self.config.wires if (w.source, w.output) == (station, output)), None)
+
+    def wire_into(self, station: str, input: str) -> WireSpec | None:
+        return next((w for w in self.config.wires if (w.dest, w.input) == (station, input)), None)
+
+    def station_table(self, station: str, name: str) -> Params:
+        return self.config.stations[station].table(name)
+
+    def wire_error(self, wire: WireSpec, message: str) -> ConfigError:
+        return self.config.wire_error(wire, message)
+
+
+@runtime_checkable
+class LineWorld(Protocol):
+    """A simulated world several stations share (registered in ``cell.worlds`` like any world)."""
+
+    def station_world(self, station: str) -> World:
+        """The world as station `station` (a key of ``[line.stations]``) sees it: builds its devices."""
+        ...
+
+    def connect(self, source: str, output: str, dest: str, input: str, *, delay_s: float,
+                jitter_s: float) -> None:
+        """Run one wire between two stations' I/O; `ValueError` when an end does not exist."""
+        ...
+
+    def step(self, now: float) -> None: ...
+
+    def summary(self) -> dict[str, Any]: ...
+
+
+@dataclass
+class LineOptions:
+    sim: bool = False
+    seed: int | None = None
+    sim_overrides: dict[str, Any] = field(default_factory=dict)   # extra [sim] parameters (--parts N, ...)
+    # Builds the world instead of the ``cell.worlds`` entry the line's [sim] names (a test's own world),
+    # with the same `WorldContext`.
+    world_factory: Callable[[WorldContext], World] | None = None
+    # Application services for one station (records, ...), by station key and config.
+    services: Callable[[str, StationConfig], dict[str, Any]] | None = None
+    blackboard: dict[str, dict[str, Any]] = field(default_factory=dict)   # initial values per station key
+
+
+class Line:
+    """The stations of a line, built on one clock (and one simulated world), ticked together."""
+
+    def __init__(self, config: LineConfig, registry: NodeRegistry | None = None,
+                 options: LineOptions | None = None) -> None:
+        self.config = config
+        self.registry = registry or NodeRegistry.default()
+        self.options = options or LineOptions()
+        step = 1.0 / config.tick_hz
+        self.clock: SimClock | WallClock = SimClock(step) if self.options.sim else WallClock(step)
+        self.world: World | None = None
+        self.stations: dict[str, Station] = {}
+        self.results: dict[str, TickResult] = {}
+        self.ticks = 0
+
+    @classmethod
+    def open(cls, path: str | Path, *, registry: NodeRegistry | None = None,
+             options: LineOptions | None = None) -> Line:
+        line = cls(load_line_config(path), registry, options)
+        line.build()
+        return line
+
+    # -- building -------------------------------------------------------------------------------------
+    def build(self) -> None:
+        """The world, every station (devices, tree, checks against the line), then the wires."""
+        config = self.config
+        if self.options.sim:
+            self.world = self._build_world()
+            if not isinstance(self.world, LineWorld):
+                raise config.sim.params.error("world", f"world '{config.sim.world}' is not a line world (it "
+                                                       "cannot build the devices of several stations)")
+        for key, station_config in config.stations.items():
+            services: dict[str, Any] = {"line": LineInfo(config, key)}
+            if self.options.services is not None:
+                services.update(self.options.services(key, station_config))
+            shared = self.world.station_world(key) if isinstance(self.world, LineWorld) else None
+            station = Station(station_config, self.registry, StationOptions(
+                sim=self.options.sim, seed=self.options.seed, clock=self.clock, world=shared, services=services,
+                blackboard=dict(self.options.blackboard.get(key, {}))))
+            station.build()
+            self.stations[key] = station
+        if isinstance(self.world, LineWorld):
+            for wire in config.wires:
+                try:
+                    self.world.connect(wire.source, wire.output, wire.dest, wire.input, delay_s=wire.delay_s,
+                                       jitter_s=wire.jitter_s)
+                except ValueError as exc:
+                    raise config.wire_error(wire, str(exc)) from None
+            ready = getattr(self.world, "ready", None)
+            if callable(ready):
+                ready()
+
+    def _build_world(self) -> World:
+        sim = self.config.sim
+        factory = self.options.world_factory
+        if factory is None:
+            if sim.world is None:
+                raise sim.params.error(None, "this line has no simulated world: add [sim] world = \"...\"")
+            try:
+                factory = world_factory(sim.world)
+            except LookupError as exc:
+                raise sim.params.error("world", str(exc)) from None
+        params = sim.params
+        if self.options.sim_overrides:
+            params = Params({**params.data, **self.options.sim_overrides}, source=params.source, prefix=params.prefix)
+        seed = sim.seed if self.options.seed is None else self.options.seed
+        return factory(WorldContext(params=params, clock=self.clock, seed=seed, station_dir=self.config.path.parent))
+
+    def connect(self, timeout_s: float = 10.0) -> None:
+        for station in self.stations.values():
+            station.connect(timeout_s)
+
+    def close(self) -> None:
+        """Halt every tree (their skills' terminate runs) and close every station's devices."""
+        for station in self.stations.values():
+            station.close()
+
+    # -- running --------------------------------------------------------------------------------------
+    def tick(self) -> dict[str, TickResult]:
+        """One line tick: the shared world advances once, then each station ticks (pollers, then tree)."""
+        if self.world is not None:
+            self.world.step(self.clock.now())
+        results = {key: station.tick() for key, station in self.stations.items()}
+        self.ticks += 1
+        self.results = results
+        return results
+
+    def run(self, *, until: Callable[[Line], bool] | None = None, max_sim_s: float | None = None,
+            max_ticks: int | None = None, on_tick: Callable[[Line], None] | None = None) -> dict[str, TickResult]:
+        """Tick until a station's tree stops RUNNING (the line cannot go on as designed), `until(line)`
+        is true, or a limit is reached."""
+        start = self.clock.now()
+        ticks = 0
+        while True:
+            results = self.tick()
+            ticks += 1
+            if on_tick is not None:
+                on_tick(self)
+            if any(result is not RUNNING for result in results.values()):
+                break
+            if until is not None and until(self):
+                break
+            if max_ticks is not None and ticks >= max_ticks:
+                break
+            if max_sim_s is not None and self.clock.now() - start >= max_sim_s:
+                break
+            self.clock.advance()
+        return self.results
+
+    def finished(self) -> bool:
+        """The simulated world says the job is done (``finished()``), if it can tell."""
+        finished = getattr(self.world, "finished", None)
+        return bool(finished()) if callable(finished) else False
+
+    def summary(self) -> dict[str, Any]:
+        """The world's truth, the sums of every station's counts (``zone_timeouts``, ...), and per station
+        its own summary."""
+        per_station: dict[str, dict[str, Any]] = {}
+        totals: dict[str, int] = {}
+        for key, station in self.stations.items():
+            summary = dict(station.summary())
+            per_station[key] = summary
+            for name, value in summary.items():
+                if isinstance(value, int) and not isinstance(value, bool):
+                    totals[name] = totals.get(name, 0) + value
+        out: dict[str, Any] = dict(self.world.summary()) if self.world is not None else {}
+        for name, value in totals.items():
+            out.setdefault(name, value)
+        out["stations"] = per_station
+        return out
+
+
+__all__ = ["Line", "LineConfig", "LineInfo", "LineOptions", "LineWorld", "WireSpec", "find_line", "is_line_file",
+           "load_line_config"]
