@@ -199,7 +199,13 @@ class Node(Behaviour):
             result = self.tick_status()
         else:
             result = self._tick_with_conditions(cond)
-        if result is not SKIPPED and result is not self.status:
+        if result is SKIPPED:
+            # "Preserve the IDLE state if skipped": a control whose children were all skipped marked
+            # itself RUNNING during the tick; BT.CPP leaves it so, we put it (and anything under it) back
+            # to IDLE, so no node reads RUNNING while nothing runs.
+            if self.status is not IDLE:
+                self.halt()
+        elif result is not self.status:
             self._set_status(result)
         return result
 

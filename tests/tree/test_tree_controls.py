@@ -172,3 +172,11 @@ def test_all_children_skipped_gives_skipped(tmp_path: Path) -> None:
     tree, clock = load(tmp_path, wrap('<Sequence><Work _skipIf="true"/><Work _skipIf="true"/></Sequence>'))
     assert run(tree, clock) == ["SKIPPED"]
     assert Work.trace.events == []
+
+
+def test_a_skipped_control_is_idle_afterwards(tmp_path: Path) -> None:
+    # Found by the property test: BT.CPP leaves the inner Sequence marked RUNNING after returning SKIPPED.
+    tree, clock = load(tmp_path, wrap('<SequenceWithMemory><Sequence name="inner"><Work ticks="1" _skipIf="true"/>'
+                                      '</Sequence><AlwaysFailure/></SequenceWithMemory>'))
+    assert run(tree, clock) == ["FAILURE"]
+    assert all(node.status.name == "INVALID" for node in tree.nodes)
