@@ -92,6 +92,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         station.alarms.raise_alarm("records", f"part {part.id} was interrupted at step '{part.last_step}' "
                                    f"(last known place: {part.location})", code="interrupted", alarm_class="info")
     recorder = None
+    finished = None
     try:
         station.build()
         station.connect()
@@ -110,8 +111,15 @@ def cmd_run(args: argparse.Namespace) -> int:
             recorder.close()
         interrupted = records.interrupt_open()
     wall = time.monotonic() - wall_start
-    summary: dict[str, Any] = {"station": config.name, "result": status_name(result) if result is not RUNNING
-                               else "RUNNING", "sim": args.sim}
+    # "done": the world's job is finished (N parts); "time_limit": --max-sim-s passed with the tree still
+    # running; otherwise how the tree ended (SUCCESS, FAILURE).
+    if result is not RUNNING:
+        outcome = status_name(result)
+    elif callable(finished) and finished():
+        outcome = "done"
+    else:
+        outcome = "time_limit"
+    summary: dict[str, Any] = {"station": config.name, "result": outcome, "sim": args.sim}
     summary.update(station.summary())
     summary.update(_record_summary(records, interrupted))
     # A simulated world that can grade the part records against its truth does (errors, mismatches).
