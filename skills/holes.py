@@ -15,6 +15,10 @@ cylinder in region A, place it at the detected position.
 A circle's height above the calibrated plane (``height_mm``) matters: a cylinder's top face 22 mm
 above the plate's top plane is seen magnified and pushed away from the camera's nadir by up to ~8%
 of its distance from it; `StationCamera.to_robot` takes it back along the viewing ray.
+
+How long the image took to search is wall time, different on every run and machine, so it goes to
+the telemetry bus only (topic ``vision_compute``: ``node``, ``what``, ``compute_ms``; the recording
+plots it), never into the event log, which is the same on every run of a seed.
 """
 
 from __future__ import annotations
@@ -77,7 +81,7 @@ class _LocateCircle(Skill):
         self.camera_cal: StationCamera | None = None
         self.deadline = 0.0
         self.last_search: CircleSearch | None = None
-        self.last_ms = 0.0
+        self.last_ms = 0.0          # wall time of the last image search, for telemetry only
 
     def setup(self, **kwargs: Any) -> None:
         self.camera_cal = station_camera(self)
@@ -111,8 +115,7 @@ class _LocateCircle(Skill):
                               angle_deg=0.0, score=1.0, camera=grab.result.camera)
         self.set_output("pose", pose)
         self.set_output("found", [chosen.x_mm, chosen.y_mm, chosen.diameter_mm])
-        self.log(f"{self.WHAT} at ({chosen.x_mm:.3f}, {chosen.y_mm:.3f}) mm, {chosen.diameter_mm:.2f} mm across "
-                 f"({self.last_ms:.1f} ms)")
+        self.log(f"{self.WHAT} at ({chosen.x_mm:.3f}, {chosen.y_mm:.3f}) mm, {chosen.diameter_mm:.2f} mm across")
         return SUCCESS
 
     def locate(self, frame: Frame, region: list[float]) -> tuple[list[FoundCircle], CircleSearch]:
@@ -135,6 +138,8 @@ class _LocateCircle(Skill):
         self.last_search = search
         inside = [c for c in search.found if region[0] <= c.x_mm <= region[1] and region[2] <= c.y_mm <= region[3]]
         telemetry = self.ctx.services.get("telemetry")
+        if telemetry is not None:
+            telemetry.publish("vision_compute", node=self.path, what=self.WHAT, compute_ms=round(self.last_ms, 2))
         if telemetry is not None and telemetry.active:
             overlays = [Overlay("circle", center=c.center_px, radius=c.radius_px, label=f"{c.diameter_mm:.2f} mm")
                         for c in inside]

@@ -7,14 +7,23 @@ An alarm's *class* decides the reaction (`cell.alarms`): ``abort`` -> Abort, ``s
     tree_failure = "stop"       # the main tree (or an acting state's tree) ended with FAILURE
     exception = "abort"         # a skill raised: the station turned it into an alarm
     device_fault = "abort"      # any alarm from a device whose code has no entry of its own
+    unit_fault = "info"         # any alarm for one unit of a device that its own tree holds
     interrupted_part = "info"   # a part left unfinished by an earlier run (after a crash)
     observer_error = "info"     # a tick listener (the recorder) raised: production goes on
     protective_stop = "hold"    # per code: the robot's protective stop holds the station
     emergency_stop = "abort"
 
-How an alarm gets its class, first match wins: its code has an entry; it comes from a device (its
-source is a device role) and ``device_fault`` applies; otherwise the class its raiser gave it (a skill
-that holds the station on a full storage says ``hold`` itself).
+How an alarm gets its class, first match wins: its code has an entry; it is one unit's fault and
+``unit_fault`` applies; it comes from a device (its source is a device role) and ``device_fault``
+applies; otherwise the class its raiser gave it (a skill that holds the station on a full storage
+says ``hold`` itself).
+
+*One unit's fault*: a device made of units that fail one by one (the slave arms on one Modbus bus
+with ``fault_scope = "unit"``) serves the others while one is in fault, and the station's tree holds
+the work of that unit itself (its conveyor waits, `skills.sorting.slaves`). The skill that raises
+such an alarm says so in its data (``fault_scope = "unit"``, ``unit = NAME``); holding the whole
+station for it would stop the units that still work, so ``unit_fault`` is ``info`` unless the
+station says otherwise.
 
 Codes are open-ended (each device and skill documents its own), so an entry for a code nothing in
 the cell is known to raise is not an error, but it is reported as a warning at start: a typo there
@@ -36,10 +45,12 @@ DEFAULT_CLASSES: dict[str, str] = {
     "tree_failure": "stop",
     "exception": "abort",
     "device_fault": "abort",
+    "unit_fault": "info",
     "interrupted_part": "info",
     "observer_error": "info",
 }
 DEVICE_FAULT = "device_fault"
+UNIT_FAULT = "unit_fault"
 
 # Codes raised by the devices and skills shipped with cell (DeviceFault codes, skill alarms), so a
 # misspelt entry can be reported. Not a closed list: a user's device may raise others.
@@ -69,6 +80,8 @@ class AlarmPolicy:
         entry = self.codes.get(alarm.code)
         if entry is not None:
             return entry
+        if is_unit_fault(alarm):
+            return self.codes[UNIT_FAULT]
         if alarm.source in device_roles:
             return self.codes[DEVICE_FAULT]
         return alarm.alarm_class
@@ -80,6 +93,11 @@ class AlarmPolicy:
         return dict(self.codes)
 
 
+def is_unit_fault(alarm: Alarm) -> bool:
+    """The alarm is one unit's fault, which the station's tree holds by itself (see the module docstring)."""
+    return alarm.data.get("fault_scope") == "unit"
+
+
 def read_alarm_policy(config: StationConfig) -> AlarmPolicy:
     """The ``[alarms]`` table, checked: every value a class, every key a code."""
     table = config.table("alarms")
@@ -89,7 +107,7 @@ def read_alarm_policy(config: StationConfig) -> AlarmPolicy:
         if not _CODE.match(key):
             raise table.error(key, "an alarm code is a lower-case word (letters, digits, _), e.g. protective_stop")
         codes[key] = table.get_str(key, choices=ALARM_CLASSES)
-        if key not in KNOWN_CODES:
+        if key not in KNOWN_CODES and key not in DEFAULT_CLASSES:
             line = config.source.line_of(["alarms", key])
             where = f"{config.path}:{line}" if line is not None else str(config.path)
             warnings.append(f"{where}: warning: alarms.{key}: no device or skill shipped with cell raises "

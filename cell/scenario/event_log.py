@@ -3,9 +3,9 @@
 Lines carry the station time and the scenario's tick, never wall time: the station's own events
 (state changes, commands, skills' warnings and halts, part fates), every alarm with its class and
 code, and the scenario's events as they fire. Some messages of the station quote wall-clock
-moments or process ids (the daemon's note about an unclean previous exit) or the compute time of
-an image (``(83.6 ms)``); those parts are written as ``<wall time>``, ``<pid>`` and
-``(<compute time>)``, so two runs of one scenario give identical logs and a test can compare them.
+moments or process ids (the daemon's note about an unclean previous exit); those parts are written
+as ``<wall time>`` and ``<pid>``, so two runs of one scenario give identical logs and a test can
+compare them. Skills keep wall-clock figures (an image's compute time) out of their events.
 """
 
 from __future__ import annotations
@@ -17,14 +17,11 @@ from cell.scenario.times import format_time
 _WALL = re.compile(r"\d{4}-\d{2}-\d{2}[ T]\d{2}:\d{2}:\d{2}(\.\d+)?")
 _PID = re.compile(r"\bpid \d+")
 _RUN = re.compile(r"-\d{8}T\d{6}-\d+(-\d+)?")
-# Compute time a skill reports in passing ("hole at ... (83.6 ms)"): wall time, different on every run.
-_COMPUTE = re.compile(r"\(\d+\.\d+ ms\)")
 
 
 def scrub(text: str) -> str:
     """`text` without the parts that differ between two runs of the same scenario."""
     text = _WALL.sub("<wall time>", text)
-    text = _COMPUTE.sub("(<compute time>)", text)
     return _RUN.sub("-<run>", _PID.sub("pid <pid>", text))
 
 

@@ -15,9 +15,10 @@ def register(registry: Any) -> None:
     from skills.pcb.desolder import Desolder
     from skills.pcb.job import NextComponent
     from skills.pcb.move import MoveAbove
+    from skills.pcb.nozzle import PartOnNozzle
     from skills.pcb.record import RecordComponent, RecordStep
     from skills.pcb.verify import VerifyRemoved
 
-    for cls in (NextComponent, MoveAbove, IBVSAlign, LaserDepth, Desolder, VerifyRemoved, RecordStep,
+    for cls in (NextComponent, MoveAbove, IBVSAlign, LaserDepth, Desolder, PartOnNozzle, VerifyRemoved, RecordStep,
                 RecordComponent):
         registry.register(cls, origin="skills.pcb")

@@ -11,6 +11,12 @@ lost on the way up means the joints were not molten (more heat, or a longer dwel
 The hot-air gun is switched off in `cleanup`, which runs on every way out: success, failure, a
 halt (by a reactive parent, a Timeout, a Stop or Abort of the whole tree), a device fault and an
 exception. If the gun cannot be told to switch off, an alarm says so.
+
+The vacuum is let go of too when the skill is left while the nozzle is sealed on a part that has
+not left its pads (a halt between the seal and the lift): the part is still soldered down, so
+nothing is dropped, and the next move (a Hold's Unhold does the component again, `skills.pcb.resume`)
+must not drag a part whose joints froze again. Once the lift has moved the nozzle, the vacuum
+stays on whatever happens, as it does in every skill: the part may be on it.
 """
 
 from __future__ import annotations
@@ -24,6 +30,9 @@ from devices.geometry import Pose
 from devices.interfaces import DigitalIO, Robot, VacuumGripper
 from skills.pcb.procedure import FAILURE_PORT, ProcedureSkill, StepFailed, Steps
 from skills.pcb.profile import PROFILE, DwellProfile
+
+# How far above its pick height the nozzle must have risen before the part may be on it.
+LIFT_STARTED_MM = 0.2
 
 
 class Desolder(ProcedureSkill):
@@ -55,6 +64,7 @@ class Desolder(ProcedureSkill):
         super().__init__(name)
         self.hot_air_on = False
         self.stage = ""
+        self.seal_z: float | None = None      # the pick height while the nozzle may be sealed on the part
 
     def setup(self, **kwargs: Any) -> None:
         super().setup()
@@ -106,10 +116,12 @@ class Desolder(ProcedureSkill):
         here = robot.tcp_pose()
         yield from self.move(robot, Pose(x, y, pick_z, here.rx, here.ry, here.rz), self.stage, approach)
         self.stage = "vacuum on"
+        self.seal_z = pick_z              # from here until the lift moves it, cleanup lets go of the part
         yield from self.wait(gripper.set_vacuum(True), "vacuum on", 1.0)
         deadline = self.clock.now() + self.get_input("vacuum_timeout_ms") / 1000.0
         while not gripper.part_detected():
             if self.clock.now() > deadline:
+                self.seal_z = None
                 gripper.set_vacuum(False)
                 raise StepFailed("no_seal", f"the vacuum did not seal on the part at ({x:.2f}, {y:.2f}) mm, nozzle "
                                             f"{self.get_input('pick_gap_mm'):g} mm above its expected top: the part "
@@ -120,6 +132,7 @@ class Desolder(ProcedureSkill):
         self.stage = "lift"
         here = robot.tcp_pose()
         yield from self.move(robot, Pose(x, y, lift_z, here.rx, here.ry, here.rz), "lift")
+        self.seal_z = None
         lifted = gripper.part_detected()
         self.set_output("lifted", lifted)
         result["lifted"] = lifted
@@ -137,6 +150,12 @@ class Desolder(ProcedureSkill):
         self.hot_air_on = False
 
     def cleanup(self, new_status: Status) -> None:
+        try:
+            self.gun_off_now(new_status)
+        finally:
+            self.release_unlifted(new_status)     # after the gun, whatever the gun's write did
+
+    def gun_off_now(self, new_status: Status) -> None:
         if not self.hot_air_on:
             return
         # Whichever way the skill is left, the gun goes off now (no waiting in terminate: the write
@@ -150,3 +169,23 @@ class Desolder(ProcedureSkill):
         elif new_status is not SUCCESS:
             self.log(f"hot air switched off ({'halted' if new_status.name == 'INVALID' else 'failed'} "
                      f"at '{self.stage}')", "warning")
+
+    def release_unlifted(self, new_status: Status) -> None:
+        """Let go of a part the nozzle is sealed on but has not lifted off its pads yet."""
+        seal_z, self.seal_z = self.seal_z, None
+        if seal_z is None or new_status is SUCCESS:
+            return
+        try:
+            risen = self.dev("robot").tcp_pose().z - seal_z
+        except Exception:
+            return     # where the nozzle is is unknown: keep the vacuum, as every skill does
+        # The vacuum seals within 1.5 mm of the part's top and the pick gap is 0.5 mm: until the
+        # nozzle has risen from its pick height the part is still on its pads.
+        if risen > LIFT_STARTED_MM:
+            return
+        status = self.dev("gripper").set_vacuum(False)
+        how = "halted" if new_status.name == "INVALID" else "failed"
+        if status.done and status.error is not None:
+            self.log(f"vacuum not released ({how} at '{self.stage}'): {status.error.reason}", "warning")
+        else:
+            self.log(f"vacuum released, the part still on its pads ({how} at '{self.stage}')", "warning")

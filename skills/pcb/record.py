@@ -59,7 +59,8 @@ class RecordComponent(Skill):
         InputPort("ref", STR, "{ref}", "reference designator"),
         InputPort("package", STR, "{package}", "package name"),
         InputPort("verdict", STR, description="removed or failed"),
-        InputPort("destination", STR, "", "where the part is now (default: scrap for removed, board:REF for failed)"),
+        InputPort("destination", STR, "", "where the part is now (default: scrap for removed; for failed, the "
+                                           "failure's location, else board:REF)"),
         InputPort("failure", ANY, "{failure}", "why it failed: {step, code, reason} (the PCB skills write it)"),
     )
     ASYNC = False
@@ -78,7 +79,9 @@ class RecordComponent(Skill):
         reasons: list[str] = []
         if verdict != "removed":
             reasons = [str(failure.get("code", "failed"))] if failure else ["failed"]
-        destination = self.get_input("destination") or ("scrap" if verdict == "removed" else f"board:{ref}")
+        # A failed part stays on the board, unless the failing step knows better (a part lost from the nozzle).
+        left_at = str(failure.get("location") or f"board:{ref}") if failure else f"board:{ref}"
+        destination = self.get_input("destination") or ("scrap" if verdict == "removed" else left_at)
         data: dict[str, Any] = {"ref": ref, "package": self.get_input("package")}
         if failure:
             data["failure"] = failure

@@ -11,6 +11,11 @@ the tree names places (``pick``, ``bin_S``), not numbers.
 Every wait is bounded by its ``timeout_ms``; a fault of the unit (no answer, CRC error, exception
 response) is an alarm of class ``hold`` naming the unit and the function code, and the skill fails.
 With the bus's ``fault_scope = "unit"`` only that slave's tree is held; the other slaves keep working.
+While the bus as a whole is fine (it reports no fault of its own) the alarm says it is that unit's
+(data ``fault_scope = "unit"``, ``unit = NAME``), and the daemon's alarm policy gives it the station's
+``unit_fault`` class (``info`` by default) instead of holding the whole station
+(`cell.daemon.alarm_policy`). A fault that holds every slave (``fault_scope = "bus"``, or no unit
+answering) stays a ``hold`` of the station.
 """
 
 from __future__ import annotations
@@ -85,7 +90,13 @@ class _SlaveSkill(Skill):
         return self.clock.now() > self.deadline
 
     def unit_fault(self, fault: DeviceFault) -> Status:
-        return self.fault(fault, alarm_class=_HOLD)
+        """An alarm on the slave (its tree holds its conveyor), then FAILURE. The alarm is the unit's own
+        while the bus still serves the other units."""
+        scope: dict[str, str] = {}
+        if self.dev("bus").fault() is None:
+            scope = {"fault_scope": "unit", "unit": str(self.get_input("slave"))}
+        self.raise_alarm(fault.device, fault.reason, code=fault.code, alarm_class=_HOLD, **scope)
+        return self.fail(f"{fault.device}: {fault.reason}")
 
     def overdue(self, arm: SlaveArm, reason: str) -> Status:
         """A bounded wait ran out: an alarm on the slave (its line is held), then FAILURE."""

@@ -156,6 +156,7 @@ def test_a_halt_in_the_middle_of_a_move_stops_the_arm(make_station: Callable[...
     halted = pcb.world.tool_pose()
     assert halted.distance_to(start) > 20.0             # it was well on its way ...
     for _ in range(100):                                # ... and two seconds later it has braked, not gone on
-        pcb.tick()
+        pcb.station.step_world()                        # (the world alone: ticked again, the tree would
+        pcb.station.advance()                           # take the component it left open up again)
     assert pcb.world.tool_pose().distance_to(halted) < 15.0
     assert pcb.world.robot is not None and not pcb.world.robot.state().moving

@@ -27,7 +27,9 @@ def without_wall_time(records: list[dict[str, object]]) -> list[dict[str, object
     return [{k: v for k, v in r.items() if k not in ("started_wall", "finished_wall", "run_id")} for r in records]
 
 
-@pytest.mark.parametrize("name", ["starter/kill_restart_mid_carry", "starter/protective_stop_mid_move"])
+# scara/normal_cycle: its vision skills once logged their wall-clock compute time ("(83.6 ms)").
+@pytest.mark.parametrize("name", ["starter/kill_restart_mid_carry", "starter/protective_stop_mid_move",
+                                  "scara/normal_cycle"])
 def test_the_same_scenario_gives_the_same_log_and_result_twice(name: str) -> None:
     path = LIBRARY / f"{name}.scenario.toml"
     first, second = run(path), run(path)
