@@ -10,9 +10,11 @@ Difference on purpose, documented in docs/tree-format.md: reactive nodes halt a 
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 from cell.tree.node import ControlNode, NodeError
 from cell.tree.ports import BOOL, INT, STR, InputPort, Port
-from cell.tree.status import FAILURE, IDLE, RUNNING, SKIPPED, SUCCESS, TickResult
+from cell.tree.status import FAILURE, IDLE, RUNNING, SKIPPED, SUCCESS, Status, TickResult
 
 
 def _start(node: ControlNode) -> None:
@@ -24,9 +26,12 @@ def _idle_child(node: ControlNode) -> NodeError:
     return NodeError(node, "a child returned IDLE")
 
 
-class Sequence(ControlNode):
-    """Tick children in order; FAILURE at the first that fails, SUCCESS when all succeed. A RUNNING child
-    is resumed on the next tick without re-ticking the ones before it."""
+class _Ordered(ControlNode):
+    """Sequence and Fallback: tick children in order; the first child that returns `STOP_ON` ends the node
+    with that status, a child that returns the other status moves on, all done gives `OTHERWISE`."""
+
+    STOP_ON: ClassVar[Status]
+    OTHERWISE: ClassVar[Status]
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
@@ -36,6 +41,7 @@ class Sequence(ControlNode):
     def tick_status(self) -> TickResult:
         children = self.children
         count = len(children)
+        stop_on = self.STOP_ON
         if self.status is IDLE:
             self.skipped = 0
         _start(self)
@@ -43,27 +49,33 @@ class Sequence(ControlNode):
             result = children[self.current].execute_tick()  # type: ignore[attr-defined]
             if result is RUNNING:
                 return RUNNING
-            if result is FAILURE:
+            if result is stop_on:
                 self.reset_children()
                 self.current = 0
-                return FAILURE
-            if result is SUCCESS:
-                self.current += 1
-            elif result is SKIPPED:
-                self.current += 1
+                return stop_on
+            if result is SKIPPED:
                 self.skipped += 1
-            else:
+            elif result is IDLE:
                 raise _idle_child(self)
+            self.current += 1
         all_skipped = self.skipped == count
         self.reset_children()
         self.current = 0
         self.skipped = 0
-        return SKIPPED if all_skipped else SUCCESS
+        return SKIPPED if all_skipped else self.OTHERWISE
 
     def halt(self) -> None:
         self.current = 0
         self.skipped = 0
         super().halt()
+
+
+class Sequence(_Ordered):
+    """Tick children in order; FAILURE at the first that fails, SUCCESS when all succeed. A RUNNING child
+    is resumed on the next tick without re-ticking the ones before it."""
+
+    STOP_ON = FAILURE
+    OTHERWISE = SUCCESS
 
 
 class SequenceWithMemory(ControlNode):
@@ -106,121 +118,68 @@ class SequenceWithMemory(ControlNode):
         return SKIPPED if all_skipped else SUCCESS
 
 
-class Fallback(ControlNode):
+class Fallback(_Ordered):
     """Tick children in order until one succeeds; FAILURE when all fail."""
 
-    def __init__(self, name: str) -> None:
-        super().__init__(name)
-        self.current = 0
-        self.skipped = 0
+    STOP_ON = SUCCESS
+    OTHERWISE = FAILURE
+
+
+class _Reactive(ControlNode):
+    """ReactiveSequence and ReactiveFallback: every child from the first on each tick; a RUNNING child halts
+    the others; the first child that returns `STOP_ON` ends the node with it, all done gives `OTHERWISE`."""
+
+    REACTIVE = True
+    STOP_ON: ClassVar[Status]
+    OTHERWISE: ClassVar[Status]
 
     def tick_status(self) -> TickResult:
-        children = self.children
-        count = len(children)
+        all_skipped = True
         if self.status is IDLE:
-            self.skipped = 0
+            self.running_child = -1
         _start(self)
-        while self.current < count:
-            result = children[self.current].execute_tick()  # type: ignore[attr-defined]
+        children = self.children
+        stop_on = self.STOP_ON
+        for index, child in enumerate(children):
+            result = child.execute_tick()  # type: ignore[attr-defined]
+            all_skipped = all_skipped and result is SKIPPED
             if result is RUNNING:
+                for i in range(len(children)):
+                    if i != index:
+                        self.halt_child(i)
+                self.running_child = index
                 return RUNNING
-            if result is SUCCESS:
+            if result is stop_on:
                 self.reset_children()
-                self.current = 0
-                return SUCCESS
-            if result is FAILURE:
-                self.current += 1
-            elif result is SKIPPED:
-                self.current += 1
-                self.skipped += 1
-            else:
+                self.running_child = -1
+                return stop_on
+            if result is SKIPPED:
+                self.halt_child(index)
+            elif result is IDLE:
                 raise _idle_child(self)
-        all_skipped = self.skipped == count
         self.reset_children()
-        self.current = 0
-        self.skipped = 0
-        return SKIPPED if all_skipped else FAILURE
+        self.running_child = -1
+        return SKIPPED if all_skipped else self.OTHERWISE
 
     def halt(self) -> None:
-        self.current = 0
-        self.skipped = 0
+        self.running_child = -1
         super().halt()
 
 
-class ReactiveSequence(ControlNode):
+class ReactiveSequence(_Reactive):
     """Re-tick every child from the first on each tick; a child that returns RUNNING halts the others.
     Use it to keep checking conditions while an action runs."""
 
-    REACTIVE = True
-
-    def tick_status(self) -> TickResult:
-        all_skipped = True
-        if self.status is IDLE:
-            self.running_child = -1
-        _start(self)
-        children = self.children
-        for index, child in enumerate(children):
-            result = child.execute_tick()  # type: ignore[attr-defined]
-            all_skipped = all_skipped and result is SKIPPED
-            if result is RUNNING:
-                for i in range(len(children)):
-                    if i != index:
-                        self.halt_child(i)
-                self.running_child = index
-                return RUNNING
-            if result is FAILURE:
-                self.reset_children()
-                self.running_child = -1
-                return FAILURE
-            if result is SKIPPED:
-                self.halt_child(index)
-            elif result is not SUCCESS:
-                raise _idle_child(self)
-        self.reset_children()
-        self.running_child = -1
-        return SKIPPED if all_skipped else SUCCESS
-
-    def halt(self) -> None:
-        self.running_child = -1
-        super().halt()
+    STOP_ON = FAILURE
+    OTHERWISE = SUCCESS
 
 
-class ReactiveFallback(ControlNode):
+class ReactiveFallback(_Reactive):
     """Re-tick every child from the first on each tick until one succeeds; a child that returns RUNNING
     halts the others."""
 
-    REACTIVE = True
-
-    def tick_status(self) -> TickResult:
-        all_skipped = True
-        if self.status is IDLE:
-            self.running_child = -1
-        _start(self)
-        children = self.children
-        for index, child in enumerate(children):
-            result = child.execute_tick()  # type: ignore[attr-defined]
-            all_skipped = all_skipped and result is SKIPPED
-            if result is RUNNING:
-                for i in range(len(children)):
-                    if i != index:
-                        self.halt_child(i)
-                self.running_child = index
-                return RUNNING
-            if result is SUCCESS:
-                self.reset_children()
-                self.running_child = -1
-                return SUCCESS
-            if result is SKIPPED:
-                self.halt_child(index)
-            elif result is not FAILURE:
-                raise _idle_child(self)
-        self.reset_children()
-        self.running_child = -1
-        return SKIPPED if all_skipped else FAILURE
-
-    def halt(self) -> None:
-        self.running_child = -1
-        super().halt()
+    STOP_ON = SUCCESS
+    OTHERWISE = FAILURE
 
 
 def _threshold(value: int, count: int) -> int:
