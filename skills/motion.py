@@ -1,8 +1,14 @@
-"""Robot motion skills: MoveTo and MoveHome.
+"""Robot motion skills: MoveTo and MoveHome; WaitForStandstill and StopRobot for the lifecycle trees.
 
 A motion never blocks a tick: ``initialise`` checks the target and starts the move, ``update`` polls
 its status, ``terminate`` (halted) stops the robot. The target is checked against the station's
 workspace box, the robot's reach and its joint limits before anything is commanded (`skills.targets`).
+
+A halted move brakes for a moment (a stop category 2 ramp, IEC 60204-1 9.2.2) and the controller
+refuses a new one until the arm stands still (the UR's "a move is already running", code ``busy``):
+a Stopping or Holding tree that moves the arm after a halt starts with `WaitForStandstill`, which
+also gives a part let go by a halted Place the time to fall where it was put. `StopRobot` is
+"stop now", for an Aborting tree.
 """
 
 from __future__ import annotations
@@ -120,6 +126,53 @@ class MoveHome(MoveTo):
         for p in MoveTo.PORTS)
 
 
+class WaitForStandstill(Skill):
+    """RUNNING until the robot stands still (a halted move has braked to rest), then `settle_ms` more;
+    commands nothing. FAILURE with the reason after `timeout_ms`. A robot in a protective stop that has
+    come to rest counts as still: this waits for motion, not for the fault to go."""
+
+    PORTS = (
+        InputPort("settle_ms", INT, 0, "time to wait once the arm is still (a part let go falls, a cup releases)"),
+        InputPort("timeout_ms", INT, 10000, "fail if the arm still moves after this long"),
+    )
+    DEVICES = (DevicePort("robot", Robot, "the robot to watch"),)
+    ASYNC = False   # it starts nothing in the outside world
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.started = 0.0
+        self.still_since: float | None = None
+
+    def initialise(self) -> None:
+        super().initialise()
+        self.started = self.clock.now()
+        self.still_since = None
+
+    def update(self) -> Status:
+        now = self.clock.now()
+        if self.dev("robot").state().moving:
+            self.still_since = None
+            if (now - self.started) * 1000.0 >= self.get_input("timeout_ms"):
+                return self.fail(f"the robot still moves {self.get_input('timeout_ms')} ms after it was asked "
+                                 "to be at rest")
+            return RUNNING
+        if self.still_since is None:
+            self.still_since = now
+        if (now - self.still_since) * 1000.0 + 1e-6 < self.get_input("settle_ms"):
+            return RUNNING
+        return SUCCESS
+
+
+class StopRobot(WaitForStandstill):
+    """Stop the robot now (whatever move it runs, whoever started it), then wait until it stands still;
+    the first thing an Aborting tree does. The vacuum and every output are left as they are."""
+
+    def initialise(self) -> None:
+        super().initialise()
+        self.dev("robot").stop()
+        self.log("robot stopped")
+
+
 def register(registry: Any) -> None:
-    for cls in (MoveTo, MoveHome):
+    for cls in (MoveTo, MoveHome, WaitForStandstill, StopRobot):
         registry.register(cls, origin="skills.motion")

@@ -1,11 +1,14 @@
 """`cell run LINE`: what `cell run` does when its STATION is a line file (a ``[line]`` table).
 
 The stations of the line are built on one clock and one simulated world (`cell.station.line`) and
-ticked together until the world says the job is done (``--parts N``: N parts delivered or lost), a
-station's tree ends, or ``--max-sim-s`` passes. The summary is the world's truth (parts, where they
-are, ``zone_violations``), the sums of the stations' counts (``zone_timeouts``, ...), and each
-station's own line under ``stations``. Each station keeps its own part records (one database per
-station, as a station run alone) and, with ``--record PATH.rrd``, its own recording ``PATH-KEY``.
+ticked together until the world says the job is done (``--parts N``: N parts delivered, rejected or
+lost, and no part record left open), a station's tree ends, or ``--max-sim-s`` passes. The summary is
+the world's truth (parts, where they are, the hand-offs, ``zone_violations``), the sums of the
+stations' counts (``zone_timeouts``, ...), the part records' counts (``accepted``, ``rejected``) and,
+where the world can grade them (a QC station in the line), ``lost`` and ``disagreements`` as ``cell
+run`` reports them for a station alone; each station's own line is under ``stations``. Each station
+keeps its own part records (one database per station, as a station run alone) and, with ``--record
+PATH.rrd``, its own recording ``PATH-KEY``.
 """
 
 from __future__ import annotations
@@ -61,7 +64,7 @@ def run_line(args: argparse.Namespace, path: Path) -> int:
         max_sim = args.max_sim_s if args.max_sim_s is not None else (
             60.0 + 60.0 * args.parts if args.parts else 600.0)
         progress = _Progress(enabled=not args.quiet and sys.stderr.isatty())
-        results = line.run(until=Line.finished, max_sim_s=max_sim, on_tick=progress.update)
+        results = line.run(until=_until_done(records), max_sim_s=max_sim, on_tick=progress.update)
         progress.done()
         ran = True
     finally:
@@ -77,13 +80,26 @@ def run_line(args: argparse.Namespace, path: Path) -> int:
     result = "FAILURE" if "FAILURE" in ended.values() else ("SUCCESS" if line.finished() else "RUNNING")
     summary: dict[str, Any] = {"line": config.name, "result": result, "sim": args.sim}
     summary.update(line.summary())
+    run_parts: list[Any] = []
+    counts = {"accepted": 0, "rejected": 0, "records": 0, "records_interrupted": 0}
     for key, station in line.stations.items():
+        parts = records[key].parts(run_id=records[key].run_id)
+        run_parts.extend(parts)
+        done = [p for p in parts if p.status == "done"]
+        own = {"accepted": sum(1 for p in done if p.verdict == "accept"),
+               "rejected": sum(1 for p in done if p.verdict == "reject"),
+               "records": len(parts), "records_interrupted": len(interrupted[key])}
+        for name, value in own.items():
+            counts[name] += value
         per = summary["stations"][key]
-        per.update({"station": station.config.name, "result": ended.get(key, "RUNNING"),
-                    "records": len(records[key].parts(run_id=records[key].run_id)),
-                    "records_interrupted": len(interrupted[key]),
+        per.update({"station": station.config.name, "result": ended.get(key, "RUNNING"), **own,
                     "alarms": [str(a) for a in station.alarms.active()]})
         records[key].close()
+    summary.update(counts)
+    # A world that can grade the part records against its truth does (a QC station's: lost, disagreements).
+    score = getattr(line.world, "score_records", None)
+    if callable(score):
+        summary.update(score([p.to_json() for p in run_parts]))
     summary.update({"sim_time_s": round(line.clock.now(), 3), "wall_time_s": round(wall, 3), "ticks": line.ticks,
                     "alarms": [f"{key}: {a}" for key, s in line.stations.items() for a in s.alarms.active()]})
     if recorders:
@@ -93,6 +109,23 @@ def run_line(args: argparse.Namespace, path: Path) -> int:
     else:
         print(" ".join(f"{k}={v}" for k, v in summary.items()))
     return 0 if not summary["alarms"] or args.sim else 1
+
+
+def _until_done(records: dict[str, Any], grace_s: float = 30.0) -> Any:
+    """The world's job is done and no station has a part record left open (the world sees the last
+    part land a moment before its station finishes the record); at most `grace_s` of line time more."""
+    done_at: list[float] = []
+
+    def until(line: Line) -> bool:
+        if not line.finished():
+            return False
+        now = line.clock.now()
+        if not done_at:
+            done_at.append(now)
+        if now - done_at[0] >= grace_s:
+            return True
+        return not any(r.parts(run_id=r.run_id, status="in_progress") for r in records.values())
+    return until
 
 
 def _blackboards(values: dict[str, Any], stations: dict[str, StationConfig]) -> dict[str, dict[str, Any]]:

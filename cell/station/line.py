@@ -8,7 +8,7 @@ stations and the digital I/O wiring between them::
     tick_hz = 50                              # every station ticks at the line's rate
 
     [line.stations]                           # key = station file (a name in trees/, or a path
-    ur5 = "line_ur5"                          # relative to this file)
+    ur5 = "qc_line"                           # relative to this file)
     scara = "line_scara"
 
     [line.wires]                              # input = { from = output, delay_s, jitter_s }

@@ -172,13 +172,16 @@ class PartMaker:
         good = self._good(rng, spec)
         if kind == "dimension":
             w, h = good.extents()
+            # Beyond the tolerance from the drawing's size, not from the good part's: the good part's own
+            # spread (up to tolerance - guard) must not bring the defect back inside the tolerance.
             delta = self._beyond(rng, spec.tolerance_mm, 1.5)
             if spec.circle_diameter_mm is not None:
-                part = good.resized(w + delta, w + delta)
+                d = spec.width_mm + delta
+                part = good.resized(d, d)
             elif rng.random() < 0.5:
-                part = good.resized(w + delta, h)
+                part = good.resized(spec.width_mm + delta, h)
             else:
-                part = good.resized(w, h + delta)
+                part = good.resized(w, spec.height_mm + delta)
             return self._grippable(spec, part)
         if kind == "hole_missing":
             if not good.holes:

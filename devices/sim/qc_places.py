@@ -1,5 +1,9 @@
 """Where every part of the QC cell is: the feeder, the gripper, a storage slot, the reject bin, dropped.
 
+In a line (`devices.sim.zone_line`) two more: the mobile robot's deck (``amr``, a part handed over) and
+``delivered`` (the AMR took it away to the start of the line); there the feeder is the neighbour's
+unloading section, where the SCARA lays the parts it brings.
+
 The world moves parts only through `Places.move`, which takes a part out of the container it is in
 and puts it in the next one, and logs the arrival. `check()` proves the bookkeeping: every part is in
 exactly one container and says so itself (never nowhere, never two places), no slot holds two parts,
@@ -9,7 +13,7 @@ truth: what the station says it did against where the parts really are and what 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,7 +26,11 @@ GRIPPER = "gripper"
 REJECT_BIN = "reject_bin"
 DROPPED = "dropped"
 SHIPPED = "shipped"          # on a full pallet the operator took away
+AMR = "amr"                  # on the mobile robot's deck at the dock (a line's hand-off)
+DELIVERED = "delivered"      # the mobile robot took it away (it left the cell)
 STORAGE_PREFIX = "storage:"
+# Where a part's quality fate is decided: the station's record names one of these as its destination.
+FATE_PLACES = (REJECT_BIN, AMR)
 
 
 def storage_place(slot: int) -> str:
@@ -66,6 +74,10 @@ class Places:
         self.reject_bin: list[SimPart] = []
         self.dropped: list[SimPart] = []
         self.shipped: list[SimPart] = []
+        self.amr: list[SimPart] = []
+        self.delivered: list[SimPart] = []
+        # Called with (part, place, now) after every move (a line mirrors the cell's places in its own).
+        self.listeners: list[Callable[[SimPart, str, float], None]] = []
         # Arrivals where a part's fate is decided (a slot, the bin) or where it was lost: (time, part, place).
         self.arrivals: list[tuple[float, SimPart, str]] = []
         self.version = 0                 # counts every change, so the world recomputes only after one
@@ -75,7 +87,7 @@ class Places:
         if place.startswith(STORAGE_PREFIX):
             return self.slots[int(place[len(STORAGE_PREFIX):])]
         return {FEEDER: self.feeder, GRIPPER: self.gripper, REJECT_BIN: self.reject_bin, DROPPED: self.dropped,
-                SHIPPED: self.shipped}[place]
+                SHIPPED: self.shipped, AMR: self.amr, DELIVERED: self.delivered}[place]
 
     def add(self, part: SimPart, now: float) -> None:
         self.parts.append(part)
@@ -92,8 +104,10 @@ class Places:
         part.place = place
         part.history.append((now, place))
         self.version += 1
-        if place.startswith(STORAGE_PREFIX) or place in (REJECT_BIN, DROPPED):
+        if place.startswith(STORAGE_PREFIX) or place in (*FATE_PLACES, DROPPED):
             self.arrivals.append((now, part, place))
+        for listener in self.listeners:
+            listener(part, place, now)
 
     def made(self) -> list[SimPart]:
         """Parts the feeder made (no foreign blockers)."""
@@ -108,7 +122,8 @@ class Places:
         problems: list[str] = []
         containers: list[tuple[str, list[SimPart]]] = [
             (FEEDER, self.feeder), (GRIPPER, self.gripper), (REJECT_BIN, self.reject_bin), (DROPPED, self.dropped),
-            (SHIPPED, self.shipped), *((storage_place(k), slot) for k, slot in enumerate(self.slots))]
+            (SHIPPED, self.shipped), (AMR, self.amr), (DELIVERED, self.delivered),
+            *((storage_place(k), slot) for k, slot in enumerate(self.slots))]
         seen: dict[int, str] = {}
         for place, items in containers:
             for part in items:
@@ -140,15 +155,22 @@ class Places:
 
         `records` are the run's part records (`cell.records.PartRecord` or anything with its fields).
         A finished record is matched with the last unmatched arrival at its destination before it was
-        finished (the station finishes a record as soon as it has put the part down). A part is lost
+        finished (the station finishes a record as soon as it has put the part down); a part's arrival
+        counts once, where it first came to one of those places. A part is lost
         when it is neither in the feeder, a slot (or a shipped pallet), the reject bin, nor accounted
         for by an interrupted record (a part in the gripper or dropped when the run stopped).
         """
         problems: list[str] = []
         rows = [_Row(r) if isinstance(r, dict) else r for r in records]
         done = sorted((r for r in rows if r.status == "done"), key=lambda r: (r.finished_station or 0.0, r.id))
-        fate = [(t, part, place) for t, part, place in self.arrivals
-                if place == REJECT_BIN or place.startswith(STORAGE_PREFIX)]
+        # A part's fate is where it first arrived among those places; a later move (a stored part taken
+        # on to the mobile robot in a line) is not a new fate.
+        fate: list[tuple[float, SimPart, str]] = []
+        fated: set[int] = set()
+        for t, part, place in self.arrivals:
+            if (place in FATE_PLACES or place.startswith(STORAGE_PREFIX)) and id(part) not in fated:
+                fated.add(id(part))
+                fate.append((t, part, place))
         used: set[int] = set()
         for record in done:
             finished = (record.finished_station or 0.0) + 1e-6
@@ -189,7 +211,7 @@ def _compare(record: Any, part: SimPart) -> list[str]:
         why = "it is within every tolerance" if made.good else f"it has {', '.join(made.truth_reasons)}"
         problems.append(f"{record.id}: verdict {record.verdict} for part {part.id} ({made.made_as or 'foreign shape'}, "
                         f"made {made.defect or 'good'}), but {why}")
-    if where.startswith(STORAGE_PREFIX) and record.verdict != "accept":
+    if (where.startswith(STORAGE_PREFIX) or where == AMR) and record.verdict != "accept":
         problems.append(f"{record.id}: a rejected part was put in {where}")
     if where == REJECT_BIN and record.verdict != "reject":
         problems.append(f"{record.id}: an accepted part was put in the reject bin")

@@ -24,12 +24,20 @@ holds the physics the station cannot know (see ``trees/qc_station.toml``).
 
 Test hooks (``sim_*``): protective stop, drop the held part, no frame for N grabs, storage already
 full, feeder stopped, the next part made to order.
+
+**In a line** (seed 004, section 6; `devices.sim.zone_line` builds it with a `LineSeam`) the same cell
+physics runs the UR5 station between its neighbours: there is no feeder; the line makes each part
+(`make_part`) at the SCARA's source and lays it in the picking zone when the SCARA lets it go over
+its unloading section (`lay`); the UR5 is the line's (the line steps it, and its controller I/O is on
+the line's wiring); accepted parts can also be put on the mobile robot's deck while it stands at the
+dock (`LineSeam.deck`), and leave the cell when it drives off with them (`take_away`). The pallet's
+full and empty sensors are then the line's to wire (`pallet_full`, `pallet_empty`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,11 +48,13 @@ from devices.base import Device
 from devices.factory import BuildContext, World, WorldContext
 from devices.geometry import Pose
 from devices.grip import seal_clearance
-from devices.params import Params
+from devices.params import Params, TomlSource
 from devices.parts import Catalog
 from devices.sim.qc_cameras import CameraTiming, Scene, SimCamera
 from devices.sim.qc_parts import DEFECTS, GripRule, MadePart, PartMaker
 from devices.sim.qc_places import (
+    AMR,
+    DELIVERED,
     DROPPED,
     FEEDER,
     GRIPPER,
@@ -108,6 +118,30 @@ class Pallet:
         return slot, math.hypot(x - cx, y - cy)
 
 
+@dataclass(frozen=True)
+class Deck:
+    """A surface parts can be put on for a neighbour to take: its centre, top face and size (mm)."""
+
+    x: float
+    y: float
+    top_z: float
+    size: tuple[float, float]
+
+    def under(self, x: float, y: float) -> bool:
+        return abs(x - self.x) <= 0.5 * self.size[0] and abs(y - self.y) <= 0.5 * self.size[1]
+
+
+@dataclass
+class LineSeam:
+    """What a line gives the QC cell it runs (see the module docstring): the station's own file (its
+    [parts], [storage] and [poses]), the line's UR5, and where the mobile robot's deck is now, in the
+    UR5's base frame (None while the AMR is away)."""
+
+    station: TomlSource
+    robot: SimUR5
+    deck: Callable[[], Deck | None]
+
+
 def tool_yaw(pose: Pose) -> float:
     """Direction of the tool's x axis in the base x-y plane (rad)."""
     r = pose.rotation_matrix()
@@ -120,9 +154,10 @@ def tool_tilt(pose: Pose) -> float:
     return math.acos(max(-1.0, min(1.0, -float(r[2, 2]))))
 
 
-def station_table(params: Params, name: str) -> Params:
-    """A table of the station file the [sim] table came from (read-only; the station's skills own it)."""
-    source = params.source
+def station_table(params: Params, name: str, source: TomlSource | None = None) -> Params:
+    """A table of the station file (`source`, default the one the [sim] table came from; read-only, the
+    station's skills own it)."""
+    source = source or params.source
     if source is None:
         return Params({}, prefix=(name,))
     data = source.params().data.get(name, {})
@@ -132,8 +167,10 @@ def station_table(params: Params, name: str) -> Params:
 class QCCellWorld(World):
     """The QC cell. Built by `build` from a station's ``[sim]`` table."""
 
-    def __init__(self, ctx: WorldContext) -> None:
+    def __init__(self, ctx: WorldContext, line: LineSeam | None = None) -> None:
         p = ctx.params
+        self.line = line
+        station_file = line.station if line is not None else None
         self.clock = ctx.clock
         self.seed = ctx.seed
         seeds = np.random.SeedSequence([ctx.seed, 4])  # 4: the QC world's stream, apart from other worlds
@@ -147,7 +184,7 @@ class QCCellWorld(World):
         self.thickness = p.get_float("part_thickness_mm", 3.0, positive=True)
         self.cup_diameter = p.get_float("cup_diameter_mm", 10.0, positive=True)
 
-        parts_table = station_table(p, "parts")
+        parts_table = station_table(p, "parts", station_file)
         where = p if "catalog" in p else parts_table
         catalog_path = where.get_path("catalog", None, base=ctx.station_dir)
         if catalog_path is None:
@@ -171,7 +208,7 @@ class QCCellWorld(World):
         self.zone_size = tuple(zone.get_floats("size", [50.0, 140.0], length=2))
         zone.finish()
 
-        storage = station_table(p, "storage")
+        storage = station_table(p, "storage", station_file)
         # The station places a part in slot 0 with the tool at `origin`: the part's top face is there.
         origin = _pose(storage, "origin", "400;150;3;3.14159;0;0")
         pitch = storage.get_floats("pitch", [95.0, 95.0], length=2)
@@ -192,7 +229,7 @@ class QCCellWorld(World):
         p.finish()
 
         self.places = Places(self.pallet.slots)
-        self.robot: SimUR5 | None = None
+        self.robot: SimUR5 | None = line.robot if line is not None else None
         self.gripper: Device | None = None
         self.cup: SimVacuumGripper | None = None
         self._vacuum_out = "tool_out0"
@@ -242,8 +279,10 @@ class QCCellWorld(World):
         # The station's own adapter on the simulated robot's tool I/O: the code that runs on the cell.
         gripper = build(ctx)
         self._vacuum_out, self._vacuum_sensor, self._active_high = gripper.output, gripper.sensor, gripper.active_high
-        robot = gripper.io
-        if not isinstance(robot, SimUR5):
+        # On a line the UR5's I/O device is the line's (its controller I/O on the wiring, the tool I/O
+        # its own): the cup rides on the UR5 inside it.
+        robot = getattr(gripper.io, "robot", gripper.io)
+        if not isinstance(robot, SimUR5) or (self.line is not None and robot is not self.line.robot):
             raise ValueError(f"the vacuum cup rides on the simulated UR5, not on {type(robot).__name__}")
         self.robot = robot
         self.cup = SimVacuumGripper(self.clock, robot.tcp_pose, pick=self._seal, release=self._release,
@@ -363,8 +402,15 @@ class QCCellWorld(World):
         place = DROPPED
         surface = self.table_z
         bx, by = self.bin_center
+        deck = self.line.deck() if self.line is not None else None
         if abs(cx - bx) <= 0.5 * self.bin_size[0] and abs(cy - by) <= 0.5 * self.bin_size[1]:
             place, surface = REJECT_BIN, bottom
+        elif deck is not None and deck.under(cx, cy):
+            # The AMR's deck takes one part at a time, put down on it (a second one, or one let go
+            # from higher up, falls off onto the floor).
+            surface = deck.top_z
+            if not self.places.amr and bottom - surface <= _PLACE_HEIGHT_MM:
+                place = AMR
         else:
             slot = self.pallet.nearest(cx, cy)
             if slot is not None:
@@ -381,7 +427,8 @@ class QCCellWorld(World):
         self._now = now
         robot = self.robot
         if robot is not None:
-            robot.step(now)
+            if self.line is None:
+                robot.step(now)   # a line steps its arms itself
             cup = self.cup
             if cup is not None:
                 on = robot.read(self._vacuum_out) == self._active_high
@@ -391,9 +438,10 @@ class QCCellWorld(World):
                 self._drive(self._vacuum_sensor, cup.held_part is not None)
         for camera in self.cameras.values():
             camera.step(now)
-        self._feed(now)
         self._storage(now)
-        self._drive("digital_in0", bool(self.places.feeder))
+        if self.line is None:
+            self._feed(now)
+            self._drive("digital_in0", bool(self.places.feeder))
 
     def _drive(self, signal: str, value: bool) -> None:
         """Hold a robot input at what the cell's wiring says (written only when it differs)."""
@@ -408,7 +456,16 @@ class QCCellWorld(World):
             return
         if now - self._taken_at < self.part_every_s:
             return
-        order = self._orders.pop(0) if self._orders else NextPart()
+        order = self.next_order()
+        self.lay(self.make_part(order), now, order)
+
+    def next_order(self) -> NextPart:
+        """The next part's order (`sim_next_part`), or "as the feeder would choose"."""
+        return self._orders.pop(0) if self._orders else NextPart()
+
+    def make_part(self, order: NextPart | None = None) -> SimPart:
+        """The next part, made as the feeder would (or to `order`), not yet anywhere in the cell."""
+        order = order or NextPart()
         rng = self._rng_parts
         names = list(self.mix)
         weights = np.array([self.mix[n] for n in names])
@@ -421,15 +478,44 @@ class QCCellWorld(World):
             w = np.array([self.defect_weights[k] for k in kinds])
             defect = kinds[int(rng.choice(len(kinds), p=w / w.sum()))]
         made_part = self.maker.make(rng, name, defect)
+        self._next_id += 1
+        return SimPart(f"W{self._next_id:05d}", made_part.geometry, made_part, FEEDER, None,
+                       self.table_z + self.thickness)
+
+    def lay(self, part: SimPart, now: float, order: NextPart | None = None) -> None:
+        """Put `part` down in the picking zone at a random place and turn (or where `order` says): the
+        feeder's, or in a line the SCARA letting it go over its unloading section (a tray, not a
+        fixture: the part lands anywhere in the zone, which is why the UR5 locates it)."""
+        order = order or NextPart()
+        rng = self._rng_parts
         x = order.x_mm if order.x_mm is not None else self.zone_center[0] + float(
             rng.uniform(-0.5, 0.5)) * self.zone_size[0]
         y = order.y_mm if order.y_mm is not None else self.zone_center[1] + float(
             rng.uniform(-0.5, 0.5)) * self.zone_size[1]
         angle = math.radians(order.angle_deg) if order.angle_deg is not None else float(rng.uniform(-math.pi, math.pi))
-        self._next_id += 1
-        part = SimPart(f"W{self._next_id:05d}", made_part.geometry, made_part, FEEDER,
-                       PlacedPart.centred(made_part.geometry, x, y, angle), self.table_z + self.thickness)
+        part.place = FEEDER
+        part.lying = PlacedPart.centred(part.geometry, x, y, angle)
+        part.top_z = self.table_z + self.thickness
         self.places.add(part, now)
+
+    def take_away(self, now: float) -> list[str]:
+        """The mobile robot drove off with what lies on its deck (a line's hand-off): those parts have
+        left the cell. Returns their ids."""
+        gone = list(self.places.amr)
+        for part in gone:
+            part.lying = None
+            self.places.move(part, DELIVERED, now)
+        return [p.id for p in gone]
+
+    @property
+    def pallet_full(self) -> bool:
+        """Every storage slot holds a part (the pallet's full sensor)."""
+        return all(self.places.slots)
+
+    @property
+    def pallet_empty(self) -> bool:
+        """No storage slot holds a part (the empty-pallet sensor)."""
+        return not any(self.places.slots)
 
     def _storage(self, now: float) -> None:
         slots = self.places.slots
@@ -452,6 +538,8 @@ class QCCellWorld(World):
                 self._full, self._empty, full = False, True, False
         elif not full:
             self._full_since = None
+        if self.line is not None:
+            return   # a line wires the pallet's sensors itself (pallet_full, pallet_empty)
         if self.full_signal:
             self._drive(self.full_signal, full)
         if self.empty_signal:
@@ -492,7 +580,7 @@ class QCCellWorld(World):
     def summary(self) -> dict[str, Any]:
         made = self.places.made()
         counts = count_places(made)
-        done = counts.get("storage", 0) + counts.get(REJECT_BIN, 0)
+        done = sum(counts.get(place, 0) for place in ("storage", REJECT_BIN, AMR, DELIVERED))
         return {"parts_in": len(made), "parts_done": done,
                 "truly_good": sum(1 for p in made if p.made is not None and p.made.good),
                 "where": counts, "pallets_swapped": self.pallets_swapped}

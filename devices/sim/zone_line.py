@@ -24,12 +24,25 @@ the inputs named there. Geometry is in the line's frame, mm; each arm's base sit
 
 ``arms = "gantry"`` swaps both arms for Cartesian gantries (`devices.sim.cartesian`) on the same
 geometry: no kinematics, so a property test can run thousands of schedules.
+
+**The QC station in the line.** With a ``[sim.qc]`` table, the station it names (``station = "ur5"``)
+is the real quality station of seed 004: its devices (the UR5's vacuum cup on the tool I/O, the
+flange camera, the Mako over the backlight) run on the QC cell's physics (`devices.sim.qc_world`,
+with the rest of ``[sim.qc]`` as its ``[sim]`` table and the station's own ``[parts]`` and
+``[storage]``), and the parts are the QC cell's: made with their defects at the SCARA's source,
+laid somewhere in the picking zone when the SCARA lets one go over its unloading section (the
+``slot`` is the middle of that zone), picked by the seal of the cup, measured, put in the reject bin,
+on the pallet (the local storage) or on the AMR's deck (``deck_size`` around the AMR when it stands at
+the dock). The QC cell's places are mirrored here (``reject_bin`` added), so every part still has
+one place in the line; the sensors ``pallet_full`` and ``pallet_empty`` read its pallet. The UR5's
+base is the QC cell's robot frame (line frame minus ``ur5_base``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,10 +51,13 @@ from devices.base import DeviceFault, OpStatus
 from devices.factory import BuildContext, World, WorldContext
 from devices.geometry import Pose
 from devices.interfaces import Direction, RobotState
-from devices.params import Params
+from devices.params import Params, TomlSource
 from devices.scara.sim_robot import SimulatedScara
 from devices.sim.amr import SimAMR
 from devices.sim.cartesian import SimCartesianRobot
+from devices.sim.qc_places import GRIPPER as QC_GRIPPER
+from devices.sim.qc_places import STORAGE_PREFIX, SimPart
+from devices.sim.qc_world import Deck, LineSeam, NextPart, QCCellWorld
 from devices.sim.ur5 import SimUR5
 from devices.sim.vacuum import SimVacuumGripper
 from devices.sim.wiring import WiredIO, Wiring
@@ -50,7 +66,10 @@ UR_DIGITAL: dict[str, Direction] = {**{f"digital_in{i}": "in" for i in range(8)}
                                     **{f"digital_out{i}": "out" for i in range(8)}}
 IO_MODULE: dict[str, Direction] = {**{f"in{i}": "in" for i in range(8)}, **{f"out{i}": "out" for i in range(8)}}
 WIFI_IO: dict[str, Direction] = {**{f"in{i}": "in" for i in range(4)}, **{f"out{i}": "out" for i in range(4)}}
-SENSORS = ("slot_full", "source_part", "storage_any", "storage_full", "deck_full")
+SENSORS = ("slot_full", "source_part", "storage_any", "storage_full", "deck_full", "pallet_full", "pallet_empty")
+QC_SENSORS = ("pallet_full", "pallet_empty")     # only with a QC station ([sim.qc])
+# Places where a part's journey through the line ends.
+FINAL = ("delivered", "dropped", "reject_bin")
 
 
 @dataclass(frozen=True)
@@ -66,8 +85,10 @@ class Box:
 @dataclass
 class LinePart:
     id: str
-    where: str                 # source, gripper:STATION, slot, storage, amr, delivered, dropped
+    where: str                 # source, gripper:STATION, slot, storage, amr, delivered, dropped, reject_bin
     pose: Pose                 # line frame, where it was last put
+    body: SimPart | None = None        # with a QC station: the physical part (geometry, truth)
+    order: NextPart | None = None      # ... and how it was ordered (where it lands in the picking zone)
 
 
 @dataclass
@@ -87,12 +108,16 @@ class Arm:
 
 class RobotOnWires:
     """A robot whose controller I/O is a side of the line's wiring (the UR5's ``digital_*``): a `Robot`
-    and a `DigitalIO` in one device, as the real UR controller is."""
+    and a `DigitalIO` in one device, as the real UR controller is. Signals of the robot's own that are
+    not on the wiring (the UR5's tool I/O, where the vacuum cup is) stay the robot's."""
 
     def __init__(self, robot: Any, io: WiredIO) -> None:
         self.robot = robot
         self.io = io
         self.name: str = robot.name
+        wired = io.signals()
+        own = robot.signals() if callable(getattr(robot, "signals", None)) else {}
+        self._own: dict[str, Direction] = {name: d for name, d in own.items() if name not in wired}
 
     # Device
     def connect(self, timeout_s: float) -> None:
@@ -143,12 +168,17 @@ class RobotOnWires:
 
     # DigitalIO
     def signals(self) -> Mapping[str, Direction]:
-        return self.io.signals()
+        return {**self.io.signals(), **self._own}
 
     def read(self, signal: str) -> bool:
+        if signal in self._own:
+            return bool(self.robot.read(signal))
         return self.io.read(signal)
 
     def write(self, signal: str, value: bool) -> OpStatus[None]:
+        if signal in self._own:
+            status: OpStatus[None] = self.robot.write(signal, value)
+            return status
         return self.io.write(signal, value)
 
     # Steppable
@@ -182,6 +212,7 @@ class _Geometry:
     storage_capacity: int
     dock: Pose                 # the AMR's pose at the dock (its deck is deck_mm above it)
     deck_mm: float
+    deck_size: tuple[float, float]   # the deck's top, x by y (mm): where a part put down lands on it
     line_start: Pose
     catch_mm: float
     bases: dict[str, tuple[float, float, float]] = field(default_factory=dict)
@@ -205,13 +236,24 @@ class ZoneLineWorld(World):
             zone=_box(p.table("zone")), slot=_pose(p, "slot"), source=_pose(p, "source"),
             storage=_pose(p, "storage"), storage_capacity=p.get_int("storage_capacity", 4, min=0),
             dock=_pose(p, "dock"), deck_mm=p.get_float("deck_mm", 60.0, min=0.0),
-            line_start=_pose(p, "line_start"), catch_mm=p.get_float("catch_mm", 5.0, positive=True),
+            deck_size=_size(p, "deck_size", [300.0, 300.0]), line_start=_pose(p, "line_start"),
+            catch_mm=p.get_float("catch_mm", 5.0, positive=True),
             bases={"ur5": _xyz(p, "ur5_base", [0.0, 0.0, 0.0]), "scara": _xyz(p, "scara_base", [850.0, -300.0, 0.0])})
+        # The QC station of the line (see the module docstring): its cell is built with its first device.
+        qc = p.table("qc", None)
+        self.qc_station: str | None = qc.get_str("station", "ur5") if qc.data else None
+        self._qc_params = Params({k: v for k, v in qc.data.items() if k != "station"}, source=p.source,
+                                 prefix=qc.prefix)
+        self._qc_seed = ctx.seed
+        self.qc: QCCellWorld | None = None
+        self.qc_station_name: str | None = None
         self.sensor_table = p.table("sensors", {})
         self.sensor_targets: dict[str, list[tuple[str, str]]] = {}
         for name in list(self.sensor_table.keys()):
             if name not in SENSORS:
                 raise self.sensor_table.error(name, f"unknown sensor (sensors: {', '.join(SENSORS)})")
+            if name in QC_SENSORS and self.qc_station is None:
+                raise self.sensor_table.error(name, "a pallet sensor needs a QC station in the line ([sim.qc])")
             targets = self.sensor_table.raw(name)
             if not isinstance(targets, list) or not all(isinstance(t, str) and "." in t for t in targets):
                 raise self.sensor_table.error(name, "expected a list of \"STATION.INPUT\"")
@@ -227,6 +269,9 @@ class ZoneLineWorld(World):
         self.zone_violations = 0
         self.storage_peak = 0
         self.delivered: list[str] = []
+        self._by_id: dict[str, LinePart] = {}
+        self.arrivals: dict[str, int] = {}       # place -> parts that arrived there (the hand-off counts)
+        self.stored_once: dict[str, bool] = {}   # part id -> it was in the local storage at some point
         self._last_taken = ctx.clock.now() - self.part_every_s
         self._views: dict[str, StationView] = {}
 
@@ -245,6 +290,9 @@ class ZoneLineWorld(World):
 
     def ready(self) -> None:
         """Wire the world's sensors to the inputs `[sim.sensors]` names (once every station is built)."""
+        if self.qc_station is not None and self.qc is None:
+            raise self._qc_params.error("station", f"station {self.qc_station!r} of the line built no QC devices "
+                                                   "(no such station, or it has no UR5 and vacuum cup)")
         for name, targets in self.sensor_targets.items():
             for station, signal in targets:
                 if station not in self.sides:
@@ -260,10 +308,15 @@ class ZoneLineWorld(World):
     # -- devices ------------------------------------------------------------------------------------
     def build_device(self, station: str, ctx: BuildContext) -> Any:
         kind = (ctx.params.get_str("model", None) if ctx.kind == "sim" else None) or ctx.kind
+        if station == self.qc_station and kind in ("io_vacuum", "vacuum", "opencv", "camera"):
+            return self._qc_cell(station, ctx).device(ctx)   # the QC cell reads these devices' tables itself
         for key in list(ctx.params.keys()):
             ctx.params.mark_read(key)   # the real device's parameters (host, port, ...) do not apply here
         if kind in ("ur_rtde", "ur5"):
-            return self._ur5(station, ctx.role)
+            device = self._ur5(station, ctx.role)
+            if station == self.qc_station:
+                self._qc_cell(station, ctx)
+            return device
         if kind in ("scara_sim", "clearcore", "scara"):
             return self._scara(station, ctx.role)
         if kind == "amr":
@@ -279,8 +332,11 @@ class ZoneLineWorld(World):
             arm.gripper = SimVacuumGripper(self.clock, arm.tool, pick=lambda tool: self._pick(station, tool),
                                            release=lambda part, tool: self._release(part, tool), name=ctx.role)
             return arm.gripper
+        if kind in ("opencv", "camera"):
+            raise ValueError(f"the zone line simulates cameras for its QC station only ([sim.qc] station = "
+                             f"{self.qc_station or 'none'!r}, not {station!r})")
         raise ValueError(f"the zone line has no '{kind}' device (it has ur5, scara_sim, amr, io_module, wifi_io, "
-                         "io_vacuum)")
+                         "io_vacuum, and with [sim.qc] the QC station's cameras)")
 
     def _side(self, station: str, signals: Mapping[str, Direction]) -> WiredIO:
         if station in self.sides:
@@ -312,6 +368,52 @@ class ZoneLineWorld(World):
         self.arms_by_station[station] = Arm(station, robot, self.geo.bases["scara"])
         return robot
 
+    def _qc_cell(self, station: str, ctx: BuildContext) -> QCCellWorld:
+        """The QC cell of the line's QC station, built with the station's first device that needs it."""
+        if self.qc is not None:
+            return self.qc
+        if station not in self.arms_by_station:
+            ctx.device("robot")   # the cell's cup and cameras ride on (or look from) the UR5: build it first
+            if self.qc is not None:
+                return self.qc
+        arm = self.arms_by_station.get(station)
+        ur5 = arm.robot if arm is not None else None
+        if not isinstance(ur5, SimUR5):
+            raise ValueError(f"station {station}: the QC cell needs the simulated UR5 (arms = \"real\", and a "
+                             "robot of kind ur_rtde)")
+        source = ctx.params.source
+        if source is None:
+            raise ValueError(f"station {station}: the QC cell needs the station's file ([parts], [storage])")
+        self.qc_station_name = _station_name(source)
+        seam = LineSeam(station=source, robot=ur5, deck=self._qc_deck)
+        self.qc = QCCellWorld(WorldContext(params=self._qc_params, clock=self.clock, seed=self._qc_seed,
+                                           station_dir=ctx.station_dir), seam)
+        self.qc.places.listeners.append(self._qc_moved)
+        return self.qc
+
+    def _qc_deck(self) -> Deck | None:
+        """The AMR's deck in the QC cell's (the UR5's base) frame, while the AMR stands at the dock."""
+        deck = self._deck()
+        if deck is None:
+            return None
+        bx, by, bz = self.geo.bases["ur5"]
+        return Deck(deck.x - bx, deck.y - by, deck.z - bz, self.geo.deck_size)
+
+    def _qc_moved(self, body: SimPart, place: str, now: float) -> None:
+        """The QC cell moved a part: the line's place for it follows."""
+        part = self._by_id.get(body.id)
+        if part is None:
+            return   # a foreign object a test put on the pallet (sim_storage_full): not a part of the line
+        if place == QC_GRIPPER:
+            where = f"gripper:{self.qc_station}"
+        elif place.startswith(STORAGE_PREFIX):
+            where = "storage"
+        elif place == "feeder":
+            where = "slot"
+        else:
+            where = place    # reject_bin, amr, delivered, dropped, shipped
+        self._put(part, where)
+
     def _amr(self, station: str, role: str) -> SimAMR:
         if self.amr is not None:
             raise ValueError("the zone line has one AMR")
@@ -328,7 +430,11 @@ class ZoneLineWorld(World):
             self._places[part.where].remove(part)
         part.where = where
         self._places.setdefault(where, []).append(part)
+        self.arrivals[where] = self.arrivals.get(where, 0) + 1
+        if where == "amr" and self.stored_once.get(part.id):
+            self.arrivals["amr_from_storage"] = self.arrivals.get("amr_from_storage", 0) + 1
         if where == "storage":
+            self.stored_once[part.id] = True
             self.storage_peak = max(self.storage_peak, len(self._places[where]))
 
     def _deck(self) -> Pose | None:
@@ -346,7 +452,10 @@ class ZoneLineWorld(World):
 
     def _pick(self, station: str, tool: Pose) -> str | None:
         geo = self.geo
-        for where, place in (("source", geo.source), ("slot", geo.slot), ("storage", geo.storage)):
+        # With a QC station, the parts in the slot and the storage are the QC cell's (its cup's physics).
+        places = [("source", geo.source)] if self.qc is not None else [
+            ("source", geo.source), ("slot", geo.slot), ("storage", geo.storage)]
+        for where, place in places:
             parts = self._at(where)
             if parts and self._near(tool, place):
                 part = parts[-1]   # storage is a stack: the last part put there comes out first
@@ -357,10 +466,18 @@ class ZoneLineWorld(World):
         return None
 
     def _release(self, part_id: str, tool: Pose) -> None:
-        part = next(p for p in self.parts if p.id == part_id)
+        part = self._by_id[part_id]
         part.pose = tool
         geo = self.geo
         deck = self._deck()
+        if self.qc is not None and part.body is not None:
+            # The SCARA lets the part go over its unloading section: it lands in the QC cell's picking zone.
+            if self._near(tool, geo.slot) and not self._at("slot") and not self.qc.places.feeder:
+                self._put(part, "slot")
+                self.qc.lay(part.body, self.clock.now(), part.order)
+            else:
+                self._put(part, "dropped")
+            return
         if self._near(tool, geo.slot) and not self._at("slot"):
             self._put(part, "slot")
         elif self._near(tool, geo.storage) and len(self._at("storage")) < geo.storage_capacity:
@@ -379,6 +496,9 @@ class ZoneLineWorld(World):
             return bool(self._at("storage"))
         if name == "deck_full":
             return bool(self._at("amr"))
+        if name in QC_SENSORS:
+            assert self.qc is not None
+            return self.qc.pallet_full if name == "pallet_full" else self.qc.pallet_empty
         return len(self._at("storage")) >= self.geo.storage_capacity
 
     # -- stepping -----------------------------------------------------------------------------------
@@ -387,14 +507,14 @@ class ZoneLineWorld(World):
             arm.robot.step(now)
             if arm.gripper is not None:
                 arm.gripper.step(now)
+        if self.qc is not None:
+            self.qc.step(now)    # the UR5's cup (seal, release), its cameras, the pallet
         if self.amr is not None:
             self.amr.step(now)
-            self._deliver()
+            self._deliver(now)
         more = self.max_parts == 0 or len(self.parts) < self.max_parts
         if more and not self._at("source") and now - self._last_taken >= self.part_every_s - 1e-9:
-            part = LinePart(f"P{len(self.parts) + 1:04d}", "", self.geo.source)
-            self.parts.append(part)
-            self._put(part, "source")
+            self._new_part()
         for sensor in self.sensor_targets:
             value = self._sensor(sensor)
             if self._sensed.get(sensor) is not value:
@@ -409,20 +529,36 @@ class ZoneLineWorld(World):
         if inside >= 2:
             self.zone_violations += 1
 
-    def _deliver(self) -> None:
+    def _new_part(self) -> None:
+        """The next part reaches the SCARA's source: a QC part (made with its defects) with a QC station."""
+        if self.qc is not None:
+            order = self.qc.next_order()
+            body = self.qc.make_part(order)
+            part = LinePart(body.id, "", self.geo.source, body, order)
+        else:
+            part = LinePart(f"P{len(self.parts) + 1:04d}", "", self.geo.source)
+        self.parts.append(part)
+        self._by_id[part.id] = part
+        self._put(part, "source")
+
+    def _deliver(self, now: float) -> None:
         amr = self.amr
         assert amr is not None
         if amr.moving or amr.tcp_pose().distance_to(self.geo.line_start) > self.geo.catch_mm:
+            return
+        if self.qc is not None:
+            self.delivered.extend(self.qc.take_away(now))   # the line's places follow the QC cell's
             return
         for part in list(self._at("amr")):
             self._put(part, "delivered")
             self.delivered.append(part.id)
 
     def finished(self) -> bool:
-        """Every part of the run has come to an end: delivered to the start of the line, or lost."""
+        """Every part of the run has come to an end: delivered to the start of the line, rejected into
+        the QC station's bin, or lost."""
         if self.max_parts == 0 or len(self.parts) < self.max_parts:
             return False
-        return len(self._at("delivered")) + len(self._at("dropped")) == len(self.parts)
+        return sum(len(self._at(where)) for where in FINAL) == len(self.parts)
 
     def summary(self) -> dict[str, Any]:
         counts: dict[str, int] = {}
@@ -430,14 +566,72 @@ class ZoneLineWorld(World):
             if parts:
                 counts[where.split(":")[0]] = counts.get(where.split(":")[0], 0) + len(parts)
         unique = set(self.delivered)
-        return {"parts_in": len(self.parts), "parts_delivered": len(unique), "parts_lost": counts.get("dropped", 0),
-                "parts_duplicated": len(self.delivered) - len(unique),
-                "where": counts, "storage_peak": self.storage_peak, "zone_violations": self.zone_violations,
-                "zone_inside_ticks": {arm.station: arm.inside_ticks for arm in self.arms_by_station.values()}}
+        out: dict[str, Any] = {
+            "parts_in": len(self.parts), "parts_delivered": len(unique), "parts_lost": counts.get("dropped", 0),
+            "parts_duplicated": len(self.delivered) - len(unique),
+            "where": counts, "storage_peak": self.storage_peak, "zone_violations": self.zone_violations,
+            "zone_inside_ticks": {arm.station: arm.inside_ticks for arm in self.arms_by_station.values()},
+            # The hand-offs: SCARA -> unloading section, UR5 -> AMR deck (of those, from the local storage).
+            "handoffs": {"unloaded": self.arrivals.get("slot", 0), "to_amr": self.arrivals.get("amr", 0),
+                         "to_amr_from_storage": self.arrivals.get("amr_from_storage", 0),
+                         "delivered": len(self.delivered)}}
+        if self.qc is not None:
+            out["parts_rejected"] = counts.get("reject_bin", 0)
+            out["truly_good"] = self.qc.summary()["truly_good"]
+        return out
+
+    # -- the QC station's records against the truth ---------------------------------------------------
+    def score_records(self, records: Sequence[Any]) -> dict[str, Any]:
+        """With a QC station: its part records graded by the QC cell (``lost``, ``disagreements``); the
+        records of the other stations are left out. Nothing to grade without one."""
+        if self.qc is None:
+            return {}
+        name = self.qc_station_name
+        mine = [r for r in records if name is None or _record_station(r) in (None, name)]
+        return self.qc.score_records(mine)
+
+    def check(self) -> list[str]:
+        """Why the bookkeeping is inconsistent (empty: every part is in one place, the QC cell's and the
+        line's places agree)."""
+        problems: list[str] = []
+        seen = [p for parts in self._places.values() for p in parts]
+        if len(seen) != len(self.parts) or len({id(p) for p in seen}) != len(seen):
+            problems.append(f"{len(self.parts)} parts, {len(seen)} places taken")
+        if self.qc is not None:
+            problems.extend(self.qc.check())
+            for part in self.parts:
+                body = part.body
+                others_gripper = part.where.startswith("gripper:") and part.where != f"gripper:{self.qc_station}"
+                if body is None or part.where in ("source", "dropped") or others_gripper:
+                    continue   # not (or no longer) in the QC cell
+                expected = {"gripper": QC_GRIPPER, "slot": "feeder"}.get(part.where.split(":")[0], part.where)
+                actual = "storage" if body.place.startswith(STORAGE_PREFIX) else body.place
+                if actual != expected:
+                    problems.append(f"part {part.id}: the line says {part.where}, the QC cell {body.place}")
+        return problems
 
 
 def _pose(p: Params, key: str) -> Pose:
     return Pose.from_seq(p.get_floats(key, length=3))
+
+
+def _size(p: Params, key: str, default: list[float]) -> tuple[float, float]:
+    w, h = p.get_floats(key, default, length=2)
+    if w <= 0 or h <= 0:
+        raise p.error(key, f"expected two positive sizes in mm, got [{w:g}, {h:g}]")
+    return (w, h)
+
+
+def _station_name(source: TomlSource) -> str:
+    """A station's name as its file gives it ([station] name, else the file's name)."""
+    table = source.data.get("station", {})
+    name = table.get("name") if isinstance(table, dict) else None
+    return name if isinstance(name, str) else Path(source.path).stem
+
+
+def _record_station(record: Any) -> str | None:
+    value = record.get("station") if isinstance(record, dict) else getattr(record, "station", None)
+    return value if isinstance(value, str) else None
 
 
 def _xyz(p: Params, key: str, default: list[float]) -> tuple[float, float, float]:

@@ -1,7 +1,8 @@
 """Quality-control skills of the UR5 station of seed 004: locate, measure, route, and record parts.
 
 `LocatePart` (flange camera), `MeasurePart` (fixed camera over the backlight), `AcceptOrReject`
-(storage slot or reject bin), and the record keepers `RecordPartStep`, `FinishPart`, `PartLost`.
+(storage slot or reject bin), `StoredPart` (the part to take back out of storage for the mobile robot),
+and the record keepers `RecordPartStep`, `FinishPart`, `PartLost`.
 Registered through the ``cell.skills`` entry point ``quality``.
 """
 
@@ -15,6 +16,7 @@ def register(registry: Any) -> None:
     from skills.quality.locate_part import LocatePart
     from skills.quality.measure_part import MeasurePart
     from skills.quality.part_steps import FinishPart, PartLost, RecordPartStep
+    from skills.quality.stored_part import StoredPart
 
-    for cls in (LocatePart, MeasurePart, AcceptOrReject, RecordPartStep, FinishPart, PartLost):
+    for cls in (LocatePart, MeasurePart, AcceptOrReject, StoredPart, RecordPartStep, FinishPart, PartLost):
         registry.register(cls, origin="skills.quality")

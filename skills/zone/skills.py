@@ -9,6 +9,8 @@ motion skill stops the robot) and fails with the reason. A halt while the robot 
 keeps the zone held until the robot has left it and come to rest (the station's zone service watches
 the tool leave the zone's box), so the neighbour never enters while our robot may still be there.
 
+`RobotInZone` tells a Stopping or Holding tree whether the robot must be brought out first.
+
 `RequestZone` and `ReleaseZone` split the same steps for trees that need them apart (reserve before
 a long approach, release after a move that is not a child); between the two, guard the moves with
 `ZoneHeld` in a ReactiveSequence. `ReleaseZone` also resets a zone left in FAULT once the robot is out.
@@ -258,6 +260,26 @@ class ZoneHeld(_ZoneUser, ConditionSkill):
         return SUCCESS if req.may_enter() else FAILURE
 
 
+class RobotInZone(_ZoneUser, ConditionSkill):
+    """SUCCESS while the robot's tool is inside the zone `zone`'s box (the world as the zone's exit watch
+    sees it), whoever holds the zone; for a Stopping or Holding tree that brings a stopped robot out
+    (``Fallback``: not in the zone, or move it out)."""
+
+    PORTS = (_ZONE,)
+
+    def setup(self, **kwargs: Any) -> None:
+        self._setup_zone(self)
+        binding = self.inputs.get("zone")
+        if self.zones is not None and binding is not None and binding.is_literal:
+            side = self.zones.side(binding.literal)
+            if side.robot is None or side.spec.box is None:
+                raise NodeError(self, f"zone {side.name} has no robot and box here: this station never enters it")
+
+    def update(self) -> Status:
+        side, _ = self._side(self)
+        return SUCCESS if side.robot_in_zone() else FAILURE
+
+
 def register(registry: Any) -> None:
-    for cls in (InZone, RequestZone, ReleaseZone, ZoneHeld):
+    for cls in (InZone, RequestZone, ReleaseZone, ZoneHeld, RobotInZone):
         registry.register(cls, origin="skills.zone")

@@ -80,7 +80,7 @@ def station_copy(directory: Path, *replacements: tuple[str, str]) -> Path:
     """The shipped qc_station copied into `directory` (with its catalog and calibration), its TOML
     edited by (old, new) text replacements; returns the copy's TOML."""
     src = shipped_trees_dir()
-    for name in ("qc_station.xml", "qc_parts.toml"):
+    for name in ("qc_station.xml", "qc_subtrees.xml", "qc_parts.toml"):
         (directory / name).write_bytes((src / name).read_bytes())
     (directory / "qc_calibration").mkdir(exist_ok=True)
     for f in (src / "qc_calibration").iterdir():

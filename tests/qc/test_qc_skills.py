@@ -36,7 +36,7 @@ def test_a_bad_station_table_is_reported_with_file_line_and_key(tmp_path: Path, 
 
 def test_a_flange_camera_scale_without_its_place_in_the_robot_frame_is_refused(tmp_path: Path) -> None:
     toml = station_copy(tmp_path, (FLANGE_HOMOGRAPHY, "mm_per_px = 0.25"))
-    with pytest.raises(SourceErrors, match=r"qc_station.xml:\d+: error: .*not to the robot base frame"):
+    with pytest.raises(SourceErrors, match=r"qc_subtrees.xml:\d+: error: .*not to the robot base frame"):
         Station.open(toml, options=StationOptions(sim=True))
 
 

@@ -1,4 +1,5 @@
-"""`cell run line --sim --parts N --json`: the three stations on one clock, the summary, the recording."""
+"""`cell run line --sim --parts N --json`: the three stations (the QC station, the SCARA, the AMR) on one clock,
+the summary with the QC counts, the recording."""
 
 from __future__ import annotations
 
@@ -24,9 +25,15 @@ def test_line_run_json(data_dir: Path, capsys: pytest.CaptureFixture[str]) -> No
     summary = json.loads(capsys.readouterr().out)
     assert summary["line"] == "line" and summary["result"] == "SUCCESS"
     assert summary["zone_violations"] == 0 and summary["zone_timeouts"] == 0 and summary["zone_intrusions"] == 0
-    assert summary["parts_in"] == 3 and summary["parts_delivered"] == 3
+    assert summary["parts_in"] == 3 and summary["parts_delivered"] + summary["parts_rejected"] == 3
     assert summary["parts_lost"] == 0 and summary["parts_duplicated"] == 0
+    # The QC station's counts, as `cell run qc_station` gives them, graded against the world's truth.
+    assert summary["accepted"] == summary["parts_delivered"] and summary["rejected"] == summary["parts_rejected"]
+    assert summary["accepted"] == summary["truly_good"]
+    assert summary["lost"] == 0 and summary["disagreements"] == 0 and summary["records_interrupted"] == 0
+    assert summary["handoffs"]["unloaded"] == 3 and summary["handoffs"]["to_amr"] == summary["accepted"]
     assert set(summary["stations"]) == {"ur5", "scara", "amr"}
+    assert summary["stations"]["ur5"]["station"] == "qc_line"
     assert summary["stations"]["ur5"]["zone_visits"] == {"pick": 3}
     assert summary["stations"]["scara"]["zone_visits"] == {"pick": 3}
     inside = summary["zone_inside_ticks"]

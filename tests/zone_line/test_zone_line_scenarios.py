@@ -1,8 +1,9 @@
 """Scenarios on the line: a neighbour slow to clear, a grant withdrawn inside, a peer that never answers,
 a station stopped inside, an AMR that is not there.
 
-The real line (trees/line.toml: simulated UR5, SCARA and AMR) where its own trees show the behaviour;
-the test line of `stations/` (with Stopping trees) where an operator's stop is part of the story.
+The real line (trees/line.toml: the QC station with its simulated UR5, SCARA and AMR) where its own trees
+show the behaviour; the test line of `stations/` (with Stopping trees) where an operator's stop is part of
+the story. The QC station's bits there: GNT from the SCARA on digital_in5, its CLR on digital_in6.
 """
 
 from __future__ import annotations
@@ -106,7 +107,7 @@ def test_neighbour_slow_to_clear_the_ur5_waits_then_faults(real_line: Any) -> No
 def test_neighbour_granting_without_clearing_faults_after_the_clear_timeout(real_line: Any) -> None:
     # The SCARA's CLR bit never reaches the UR5 (a cut wire reads 0): the grant alone is not enough.
     line = real_line()
-    line.world.sides["ur5"].sim_stick("digital_in3", False)
+    line.world.sides["ur5"].sim_stick("digital_in6", False)
     ur5 = line.requester("ur5")
     line.until(lambda: ur5.state is S.FAULT, 60.0)
     assert ur5.fault_reason == "scara did not clear the zone within 10 s of granting"
@@ -119,7 +120,7 @@ def test_grant_withdrawn_inside_stops_the_robot_and_faults(real_line: Any) -> No
     robot = side.robot
     assert robot is not None
     line.until(lambda: ur5.state is S.INSIDE and side.robot_in_zone() and robot.state().moving, 40.0)
-    line.world.sides["ur5"].sim_drop("digital_in0")                   # the grant wire is cut
+    line.world.sides["ur5"].sim_drop("digital_in5")                   # the grant wire is cut
     line.until(lambda: ur5.state is S.FAULT, 1.0)
     assert ur5.fault_reason == "grant from scara lost while inside the zone"
     assert line.results["ur5"] == "FAILURE"                             # InZone failed at that tick
@@ -179,12 +180,13 @@ def test_station_stopped_inside_releases_after_the_robot_has_left() -> None:
 
 @pytest.mark.parametrize("policy", ["hold", "wait"])
 def test_amr_not_ready(real_line: Any, policy: str) -> None:
-    # The AMR stays away 20 s per trip. "hold": accepted parts go to the local storage and the UR5 keeps
-    # taking parts from the SCARA; "wait": the UR5 waits at the dock with the part in its gripper.
+    # The AMR stays away 20 s per trip. "hold": accepted parts go to the local storage (the pallet) and the
+    # UR5 keeps taking parts from the SCARA; "wait": the UR5 waits with the part in its gripper.
     line = real_line(parts=3, blackboard={"amr": {"unload_ms": 20000}, "ur5": {"amr_policy": policy}})
     waited_holding = 0
-    gripper = line.world.arms_by_station["ur5"].gripper
-    assert gripper is not None
+    qc = line.world.qc
+    assert qc is not None and qc.cup is not None
+    gripper = qc.cup
     amr_io = line.world.sides["ur5"]
 
     def done() -> bool:
@@ -192,13 +194,14 @@ def test_amr_not_ready(real_line: Any, policy: str) -> None:
         tree = line.line.stations["ur5"].tree
         assert tree is not None
         active = [n.name for n in tree.active_path()]
-        if gripper.held_part is not None and not amr_io.read("digital_in2") and "AMR ready" in active:
+        if gripper.held_part is not None and not amr_io.read("digital_in2") and "wait for the AMR" in active:
             waited_holding += 1
         return line.line.finished()
 
     line.until(done, 240.0)
     summary = line.line.summary()
-    assert summary["parts_delivered"] == 3 and summary["parts_lost"] == 0 and summary["zone_violations"] == 0
+    assert summary["parts_delivered"] + summary["parts_rejected"] == 3
+    assert summary["parts_delivered"] >= 1 and summary["parts_lost"] == 0 and summary["zone_violations"] == 0
     if policy == "hold":
         assert summary["storage_peak"] >= 1 and waited_holding == 0
     else:
