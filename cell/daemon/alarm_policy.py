@@ -62,6 +62,9 @@ KNOWN_CODES = frozenset({
     "not_running", "observer_error", "out_of_order", "part_dropped", "program_stopped", "protective_stop", "protocol",
     "refused", "rejected_frame", "retries_exhausted", "servo_fault", "stopped", "storage_full", "timeout",
     "tree_failure", "unclean_exit", "unknown_signal", "unreachable",
+    # skills shipped with cell (zones, vision, PCB, sorting)
+    "zone_fault", "zone_intrusion", "zone_timeout", "no_hole", "several_holes", "no_cylinder", "hot_air_on",
+    "calibration", "vision", "unknown_object", "config", "unsupported",
 })
 
 # The command each moving class issues, most severe first (PackML: Abort > Stop > Hold).
