@@ -135,8 +135,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        print(" ".join(f"{k}={v}" for k, v in summary.items()))
+        print(format_summary(summary))
     return 0 if not station.alarms.active() or args.sim else 1
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """The summary for a person: one aligned `key  value` line each, nested values as compact JSON."""
+    width = max((len(k) for k in summary), default=0)
+    lines = []
+    for key, value in summary.items():
+        text = json.dumps(value, separators=(", ", ": ")) if isinstance(value, dict | list) else str(value)
+        lines.append(f"{key:<{width}}  {text}")
+    return "\n".join(lines)
 
 
 class _Progress:

@@ -107,7 +107,9 @@ def run_line(args: argparse.Namespace, path: Path) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        print(" ".join(f"{k}={v}" for k, v in summary.items()))
+        from cell.cli.cmd_run import format_summary
+
+        print(format_summary(summary))
     return 0 if not summary["alarms"] or args.sim else 1
 
 
