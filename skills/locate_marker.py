@@ -26,12 +26,11 @@ import numpy as np
 
 from cell.tree.node import NodeError
 from cell.tree.ports import FLOAT, INT, STR, DevicePort, InputPort, OutputPort
-from cell.tree.skill import Skill
-from cell.tree.status import RUNNING, SUCCESS, Status
-from devices.base import OpStatus
+from cell.tree.status import SUCCESS, Status
 from devices.geometry import Pose
 from devices.interfaces import Camera, Frame
 from devices.params import ConfigError, Params
+from skills.stereo_grab import StereoGrab
 from skills.vision.markers import DEFAULT_COLOURS, CameraModel, locate_markers
 from skills.vision.stereo import StereoRig
 
@@ -82,7 +81,7 @@ def camera_models(station: Any) -> tuple[CameraModel, CameraModel, float]:
     return CameraModel(left), CameraModel(right), max_px
 
 
-class LocateMarker3D(Skill):
+class LocateMarker3D(StereoGrab):
     """Grab both cameras and triangulate the `colour` marker (paper 003): SUCCESS with its `position` in the
     robot frame and the RMS `reprojection_px`; FAILURE with the reason when a grab fails, the marker is not
     seen in both images, or the two views do not agree (reprojection above the limit)."""
@@ -98,8 +97,6 @@ class LocateMarker3D(Skill):
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
-        self.grabs: list[OpStatus[Frame]] = []
-        self.deadline = 0.0
         self.models: tuple[CameraModel, CameraModel] | None = None
         self.max_px = 2.0
 
@@ -117,24 +114,12 @@ class LocateMarker3D(Skill):
             raise NodeError(self, f"colour must be one of {', '.join(DEFAULT_COLOURS)}, got "
                                   f"{self.get_input('colour')!r}")
 
-    def initialise(self) -> None:
-        super().initialise()
-        self.deadline = self.clock.now() + self.get_input("timeout_ms") / 1000.0
-        self.grabs = [self.dev("left").grab(), self.dev("right").grab()]
-
-    def update(self) -> Status:
-        if not all(g.done for g in self.grabs):
-            if self.clock.now() > self.deadline:
-                return self.fail(f"no frame from both cameras within {self.get_input('timeout_ms')} ms")
-            return RUNNING
-        for grab in self.grabs:
-            if grab.error is not None:
-                return self.fault(grab.error)
+    def use_pair(self, left_frame: Frame, right_frame: Frame) -> Status:
         assert self.models is not None
         colour = self.get_input("colour")
         if colour not in DEFAULT_COLOURS:
             return self.fail(f"colour must be one of {', '.join(DEFAULT_COLOURS)}, got {colour!r}")
-        left, right = (g.result.image for g in self.grabs)
+        left, right = left_frame.image, right_frame.image
         if left.ndim != 3 or right.ndim != 3:
             return self.fail("colour markers need colour images (the cameras give mono frames)")
         found = locate_markers(left, right, *self.models, colours={colour: DEFAULT_COLOURS[colour]},

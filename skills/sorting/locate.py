@@ -17,13 +17,12 @@ from typing import Any
 
 from cell.tree.node import NodeError
 from cell.tree.ports import INT, DevicePort, InputPort, OutputPort
-from cell.tree.skill import Skill
-from cell.tree.status import RUNNING, SUCCESS, Status
-from devices.base import OpStatus
+from cell.tree.status import SUCCESS, Status
 from devices.geometry import Pose
 from devices.interfaces import Camera, Frame
 from devices.params import ConfigError
 from skills.sorting.station import stereo_rig
+from skills.stereo_grab import StereoGrab
 from skills.vision.stereo import LocatedObject, StereoRig, locate_objects, mm_per_px
 
 
@@ -46,7 +45,7 @@ class LocateSettings:
     depth_mm: tuple[float, float] = (100.0, 1000.0)
 
 
-class LocateObjects3D(Skill):
+class LocateObjects3D(StereoGrab):
     """Grab the left and right cameras together and locate every object seen in both (paper 002, IV):
     `objects` gets them nearest the robot first, `count` how many. FAILURE with the reason when a grab
     fails or times out, or when no object is seen in both images."""
@@ -61,8 +60,6 @@ class LocateObjects3D(Skill):
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
-        self.grabs: list[OpStatus[Frame]] = []
-        self.deadline = 0.0
         self.rig: StereoRig | None = None
         self.settings = LocateSettings()
 
@@ -80,21 +77,8 @@ class LocateObjects3D(Skill):
             except ConfigError as exc:
                 raise NodeError(self, str(exc)) from None
 
-    def initialise(self) -> None:
-        super().initialise()
-        self.deadline = self.clock.now() + self.get_input("timeout_ms") / 1000.0
-        self.grabs = [self.dev("left").grab(), self.dev("right").grab()]
-
-    def update(self) -> Status:
-        if not all(g.done for g in self.grabs):
-            if self.clock.now() > self.deadline:
-                return self.fail(f"no frame from both cameras within {self.get_input('timeout_ms')} ms")
-            return RUNNING
-        for grab in self.grabs:
-            if grab.error is not None:
-                return self.fault(grab.error)
+    def use_pair(self, left: Frame, right: Frame) -> Status:
         assert self.rig is not None
-        left, right = (g.result for g in self.grabs)
         s = self.settings
         located = locate_objects(left.image, right.image, self.rig, min_area_px=s.min_area_px,
                                  max_row_px=s.max_row_px, depth_range_mm=s.depth_mm)

@@ -7,10 +7,10 @@ and from what its own tests/script_parser_test.cpp asserts, case by case, in our
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import Any
 
 import pytest
+from script_kit import DictEnv
 
 from cell.tree.script import (
     Script,
@@ -19,27 +19,6 @@ from cell.tree.script import (
     ScriptSyntaxError,
     compile_script,
 )
-
-
-class DictEnv:
-    """A blackboard scope over a dict; `None` values stand for entries that exist with no value."""
-
-    def __init__(self, values: Mapping[str, Any] | None = None, enums: Mapping[str, int] | None = None) -> None:
-        self.values: dict[str, Any] = dict(values or {})
-        self._enums: dict[str, int] = dict(enums or {})
-
-    def get(self, key: str) -> Any:
-        return self.values[key]
-
-    def contains(self, key: str) -> bool:
-        return key in self.values
-
-    def set(self, key: str, value: Any) -> None:
-        self.values[key] = value
-
-    @property
-    def enums(self) -> Mapping[str, int]:
-        return self._enums
 
 
 def run(source: str, env: DictEnv | None = None) -> Any:

@@ -16,30 +16,9 @@ from typing import Any
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from script_kit import DictEnv
 
 from cell.tree.script import ScriptRuntimeError, ScriptSyntaxError, compile_script
-
-
-class DictEnv:
-    """A blackboard scope over a dict."""
-
-    def __init__(self, values: Mapping[str, Any] | None = None, enums: Mapping[str, int] | None = None) -> None:
-        self.values: dict[str, Any] = dict(values or {})
-        self._enums: dict[str, int] = dict(enums or {})
-
-    def get(self, key: str) -> Any:
-        return self.values[key]
-
-    def contains(self, key: str) -> bool:
-        return key in self.values
-
-    def set(self, key: str, value: Any) -> None:
-        self.values[key] = value
-
-    @property
-    def enums(self) -> Mapping[str, int]:
-        return self._enums
-
 
 ENV_VALUES: dict[str, Any] = {"i": 3, "j": 0, "k": 1, "f": 2.5, "z": 0.0, "t": True, "s": "3", "w": "a"}
 ENUMS = {"RED": 1, "BLUE": 3}

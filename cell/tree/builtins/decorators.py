@@ -7,11 +7,11 @@ a Timeout halts its child (the child's ``terminate`` runs) before it reports FAI
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from cell.tree.node import DecoratorNode, NodeError
 from cell.tree.ports import BOOL, INT, InputPort, PortType
-from cell.tree.status import FAILURE, IDLE, RUNNING, SKIPPED, SUCCESS, TickResult, parse_status
+from cell.tree.status import FAILURE, IDLE, RUNNING, SKIPPED, SUCCESS, Status, TickResult, parse_status
 
 if TYPE_CHECKING:
     from cell.tree.script import Script
@@ -68,28 +68,30 @@ class Inverter(DecoratorNode):
         return result
 
 
-class ForceSuccess(DecoratorNode):
+class _Force(DecoratorNode):
+    """ForceSuccess and ForceFailure: `FORCED` whenever the child finishes; RUNNING and SKIPPED pass through."""
+
+    FORCED: ClassVar[Status]
+
+    def tick_status(self) -> TickResult:
+        _start(self)
+        result = self.child.execute_tick()
+        if result is SUCCESS or result is FAILURE:
+            self.reset_child()
+            return self.FORCED
+        return result
+
+
+class ForceSuccess(_Force):
     """SUCCESS whenever the child finishes, whatever it returned."""
 
-    def tick_status(self) -> TickResult:
-        _start(self)
-        result = self.child.execute_tick()
-        if result is SUCCESS or result is FAILURE:
-            self.reset_child()
-            return SUCCESS
-        return result
+    FORCED = SUCCESS
 
 
-class ForceFailure(DecoratorNode):
+class ForceFailure(_Force):
     """FAILURE whenever the child finishes, whatever it returned."""
 
-    def tick_status(self) -> TickResult:
-        _start(self)
-        result = self.child.execute_tick()
-        if result is SUCCESS or result is FAILURE:
-            self.reset_child()
-            return FAILURE
-        return result
+    FORCED = FAILURE
 
 
 class KeepRunningUntilFailure(DecoratorNode):
