@@ -16,7 +16,8 @@ Leaving a state halts the tree that ran in it (every running skill's ``terminate
 stops; a held part stays held, skills never release the vacuum on a halt), then the new state's tree
 starts. An acting state without a tree completes at once. Commands that bring the station back toward
 production (Clear, Reset, Start, Unhold, Unsuspend) are refused while a cause is still present: a
-device still reports a fault, or an interrupted part has not been acknowledged. Once accepted they
+device still reports a fault, a robot halted mid-move has not come to rest yet, or an interrupted part
+has not been acknowledged. Once accepted they
 acknowledge and clear the alarms (every cause is gone), so a fault that returns is a new alarm.
 
 A skill that raises never ends the daemon: the station turns the errors it knows into alarms, and this
@@ -40,6 +41,7 @@ from cell.daemon.requests import BadRequest, NotFound, Request, RequestQueue
 from cell.errors import CellError
 from cell.lifecycle import (
     ACTING_STATES,
+    SC_STATES,
     Command,
     CommandRefused,
     PackMLState,
@@ -150,6 +152,10 @@ class StationController:
     def causes(self) -> list[str]:
         """Why the station cannot go back toward production now (empty: nothing in the way)."""
         causes = self.health.causes()
+        if self.lifecycle.state not in SC_STATES:
+            # Nothing runs here, so a robot that moves still brakes from a halt (or is jogged): a move
+            # commanded now would be refused, so the station is not ready to resume yet.
+            causes += self.health.motion_causes()
         for alarm in self.station.alarms.active():
             if alarm.data.get("needs_ack") and not alarm.acknowledged:
                 causes.append(f"alarm #{alarm.id} must be acknowledged first ({alarm.reason})")

@@ -4,6 +4,10 @@
 reader threads last saw), so the tick thread can ask every device on every tick. A fault that appears
 (or changes) is returned once by `poll()` so the controller raises one alarm for it; while it stands,
 it is a *cause still present* and Clear and Reset are refused.
+
+Robots are also asked whether they move (`Robot.state()`, as cheap): a robot halted mid-move brakes
+for a moment and refuses a new move until it stands still, so a station that rests (Held, Stopped,
+Idle, ...) is not ready to go back toward production while one of its robots still moves.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from devices.base import Device, DeviceFault
+from devices.interfaces import Robot
 
 
 @dataclass(frozen=True)
@@ -30,7 +35,9 @@ class DeviceHealth:
             if id(device) not in seen:
                 seen.add(id(device))
                 self._devices.append((role, device))
+        self._robots = [(role, device) for role, device in self._devices if isinstance(device, Robot)]
         self.standing: dict[str, DeviceFault] = {}
+        self.moving: list[str] = []      # the robots that reported moving at the last poll
 
     @property
     def roles(self) -> list[str]:
@@ -53,12 +60,24 @@ class DeviceHealth:
             elif previous is None or (previous.code, previous.reason) != (fault.code, fault.reason):
                 self.standing[role] = fault
                 changes.append(HealthChange(role, fault, previous))
+        self.moving = [role for role, robot in self._robots if role not in self.standing and _moves(robot)]
         return changes
 
     def causes(self) -> list[str]:
         """One sentence per standing fault, for a refused Clear or Reset."""
         return [f"{fault.device}: {fault.reason} ({fault.code})" for fault in self.standing.values()]
 
+    def motion_causes(self) -> list[str]:
+        """One sentence per robot still in motion, for a refused command while the station rests."""
+        return [f"{role}: still moving (it has not come to rest since it was halted)" for role in self.moving]
+
     def to_json(self) -> dict[str, dict[str, str] | None]:
         return {role: ({"code": self.standing[role].code, "reason": self.standing[role].reason}
                        if role in self.standing else None) for role in self.roles}
+
+
+def _moves(robot: Robot) -> bool:
+    try:
+        return bool(robot.state().moving)
+    except Exception:   # its fault() says what is wrong; a robot that cannot tell is not known to move
+        return False

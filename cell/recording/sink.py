@@ -2,8 +2,8 @@
 
 rerun's file sink writes one growing ``.rrd``; it has no rotation of its own (rerun-io/rerun#12622).
 A readable ``.rrd`` must begin with the recording's store info, and ``set_sinks`` with a new
-`rr.FileSink` writes exactly that at the head of the new file while the old sink is finalized (its
-footer written). So a segment is cut by swapping the stream's sinks, and the recorder then logs its
+`rr.FileSink` writes exactly that at the head of the new file. So a segment is cut by first detaching
+the old file sink (its footer written), then attaching the next file, and the recorder then logs its
 static entities (station, tree layout, fixed frames) and the full current state again, which makes
 each segment readable on its own. All segments share the recording id, so ``rerun run-*.rrd`` shows
 one recording.
@@ -92,6 +92,8 @@ class RecordingSink:
         self._attach(now_s)
 
     def _attach(self, now_s: float) -> None:
+        if self.current is not None:
+            self._finalize_current()
         targets: list[Any] = []
         if self._files is not None:
             path = self._files.take()
@@ -101,6 +103,19 @@ class RecordingSink:
             targets.append(rr.GrpcSink(self._viewer_url))
         self.rec.set_sinks(*targets, default_blueprint=self.blueprint)
         self.segment_started_s = now_s
+
+    def _finalize_current(self) -> None:
+        """Write the current segment's footer before the next file exists.
+
+        `set_sinks` alone opens the new file first and finalizes the old one after it, so a
+        ``kill -9`` in between would leave a finished-looking segment without its footer. Detaching
+        the file sink first (the viewer stays attached) returns only once the footer is written;
+        what another thread logs meanwhile is buffered by the SDK and goes to the next segment.
+        """
+        if self._viewer_url is not None:
+            self.rec.set_sinks(rr.GrpcSink(self._viewer_url))
+        else:
+            self.rec.disconnect()
 
     def rotation_due(self, now_s: float) -> bool:
         """True when the current file segment has reached its size or its duration."""

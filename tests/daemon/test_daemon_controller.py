@@ -209,6 +209,34 @@ def test_leaving_execute_halts_the_main_tree_before_the_acting_tree(tmp_path: Pa
     assert snapshot["state"] == "Held" and snapshot["tree"]["running"] is None
 
 
+def test_unhold_waits_for_a_halted_robot_to_come_to_rest(tmp_path: Path) -> None:
+    # No Holding tree: Held comes at once while the halted arm still brakes. Unhold then would restart the
+    # main tree into a move the robot refuses ("a move is already running", an abort): it is refused instead.
+    trees = '<BehaviorTree ID="Main"><MoveHome name="long move" joints="far"/></BehaviorTree>'
+    station, controller = _station(tmp_path, trees, '[joints]\n'
+                                                    'far = [3.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]\n')
+    _produce(station, controller)
+    _tick(station, controller, 10)
+    robot: Any = station.devices["robot"]
+    controller.command("hold", "test")
+    _tick(station, controller)
+    assert controller.lifecycle.state is S.Held and robot.sim_motion is not None   # still braking
+    assert controller.causes() == ["robot: still moving (it has not come to rest since it was halted)"]
+    with pytest.raises(CommandRefused, match="Unhold is refused while a cause is still present: robot: still moving"):
+        controller.command("unhold", "test")
+    for _ in range(200):
+        if robot.sim_motion is None:
+            break
+        _tick(station, controller)
+    _tick(station, controller)
+    assert robot.sim_motion is None and controller.causes() == []
+    controller.command("unhold", "test")
+    _run_to(station, controller, S.Execute)
+    _tick(station, controller, 5)
+    assert controller.lifecycle.state is S.Execute and station.alarms.active() == []
+    assert robot.sim_motion is not None and not robot.sim_motion.stopping   # the move started again
+
+
 def test_commands_toward_production_wait_for_the_cause_to_go(tmp_path: Path) -> None:
     station, controller = _station(tmp_path, MAIN_WAITS)
     controller.sim_hook("robot", "emergency_stop", [], "test")

@@ -4,6 +4,7 @@ readable on its own, and a SIGKILL of a real `cell run` leaves the earlier segme
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -15,7 +16,9 @@ import pytest
 from recording_kit import make_station, rerun_cli, run_recorded, statuses, verify
 
 from cell.recording import Recorder
+from cell.recording.options import RecordingOptions, SinkOptions
 from cell.recording.readback import node_statuses, read_segment
+from cell.recording.sink import RecordingSink
 from cell.station.runtime import Station
 
 
@@ -56,6 +59,37 @@ def test_rotation_by_size(tmp_path: Path) -> None:
     # A segment is cut at the first flush past the limit: it overshoots by at most one flush's data.
     for path in paths[:-1]:
         assert 0.05e6 <= path.stat().st_size < 0.3e6
+
+
+def test_a_segment_has_its_footer_before_the_next_file_is_opened(tmp_path: Path, monkeypatch: Any) -> None:
+    # The guarantee behind the kill -9 test, without its timing: whenever the next segment's file sink
+    # is created, the file before it is already complete. A copy taken at that moment must verify.
+    import rerun as rr
+
+    from cell.recording import sink as sink_module
+
+    real_file_sink = rr.FileSink
+    opened: list[Path] = []
+
+    def file_sink(path: Path) -> Any:
+        if opened:
+            shutil.copy(opened[-1], tmp_path / f"seen-{len(opened):04d}.rrd")
+        opened.append(Path(path))
+        return real_file_sink(path)
+
+    monkeypatch.setattr(sink_module.rr, "FileSink", file_sink)
+    sink = RecordingSink(RecordingOptions(sinks=SinkOptions(record=tmp_path / "seg.rrd")), "footer-test", "fid")
+    sink.open(0.0)
+    for segment in range(4):
+        for k in range(300):
+            sink.rec.set_time("tick", sequence=segment * 1000 + k)
+            sink.rec.log("signal", rr.Scalars([float(k)]))
+        sink.rotate(float(segment))
+    sink.close()
+    seen = sorted(tmp_path.glob("seen-*.rrd"))
+    assert len(seen) == 4
+    result = rerun_cli("rrd", "verify", *map(str, seen))
+    assert result.returncode == 0, result.stdout + result.stderr
 
 
 def test_a_new_run_never_overwrites_earlier_segments(tmp_path: Path) -> None:
