@@ -37,7 +37,6 @@ class DeviceHealth:
                 self._devices.append((role, device))
         self._robots = [(role, device) for role, device in self._devices if isinstance(device, Robot)]
         self.standing: dict[str, DeviceFault] = {}
-        self.moving: list[str] = []      # the robots that reported moving at the last poll
 
     @property
     def roles(self) -> list[str]:
@@ -60,7 +59,6 @@ class DeviceHealth:
             elif previous is None or (previous.code, previous.reason) != (fault.code, fault.reason):
                 self.standing[role] = fault
                 changes.append(HealthChange(role, fault, previous))
-        self.moving = [role for role, robot in self._robots if role not in self.standing and _moves(robot)]
         return changes
 
     def causes(self) -> list[str]:
@@ -68,8 +66,10 @@ class DeviceHealth:
         return [f"{fault.device}: {fault.reason} ({fault.code})" for fault in self.standing.values()]
 
     def motion_causes(self) -> list[str]:
-        """One sentence per robot still in motion, for a refused command while the station rests."""
-        return [f"{role}: still moving (it has not come to rest since it was halted)" for role in self.moving]
+        """One sentence per robot in motion now (asked now, not at the last poll: a command is applied
+        before this tick's poll, and a move that ended last tick must not block it)."""
+        return [f"{role}: still moving (it has not come to rest since it was halted)"
+                for role, robot in self._robots if _moves(robot)]
 
     def to_json(self) -> dict[str, dict[str, str] | None]:
         return {role: ({"code": self.standing[role].code, "reason": self.standing[role].reason}

@@ -17,6 +17,14 @@ SCRIPT = textwrap.dedent("""
     import rtde_control, rtde_io, rtde_receive
     host = sys.argv[1]
     seen = {}
+    def settle(probe, want, within=3.0):
+        # Poll a reading until it shows what was written (or give up: the assertion then says so).
+        deadline = time.monotonic() + within
+        value = probe()
+        while value != want and time.monotonic() < deadline:
+            time.sleep(0.01)
+            value = probe()
+        return value
     r = rtde_receive.RTDEReceiveInterface(host)
     c = rtde_control.RTDEControlInterface(host)
     io = rtde_io.RTDEIOInterface(host)
@@ -43,14 +51,13 @@ SCRIPT = textwrap.dedent("""
     seen["moveL_sync"] = c.moveL(pose, 0.25, 1.5)
     seen["back_mm"] = abs(r.getActualTCPPose()[2] - pose[2]) * 1000
     seen["set_out"] = [io.setStandardDigitalOut(5, True), io.setToolDigitalOut(1, True)]
-    time.sleep(0.05)
-    seen["out_states"] = [r.getDigitalOutState(5), bool(r.getActualDigitalOutputBits() >> 17 & 1)]
+    seen["out_states"] = settle(lambda: [r.getDigitalOutState(5), bool(r.getActualDigitalOutputBits() >> 17 & 1)],
+                                [True, True])
     print("READY", flush=True); sys.stdin.readline()          # the test raises digital_in3 now
-    time.sleep(0.05)
-    seen["in3"] = r.getDigitalInState(3)
+    seen["in3"] = settle(lambda: r.getDigitalInState(3), True)
     print("READY", flush=True); sys.stdin.readline()          # the test injects a protective stop now
-    time.sleep(0.05)
-    seen["pstop"] = [r.isProtectiveStopped(), r.getSafetyMode(), c.moveL(target, 0.2, 1.5, True)]
+    seen["pstop"] = settle(lambda: [r.isProtectiveStopped(), r.getSafetyMode()], [True, 3])
+    seen["pstop"].append(c.moveL(target, 0.2, 1.5, True))
     print(json.dumps(seen), flush=True)
     import os; os._exit(0)
 """)
