@@ -7,7 +7,8 @@ logs; skills never call it. The daemon tells it PackML state changes through `re
 Per tick it appends plain values to per-entity columns (`cell.recording.columns`) and, every
 ``flush_s`` of station time, sends them with one ``send_columns`` per entity; camera frames go to
 a worker thread (`cell.recording.images`). What a segment needs to be read alone (station, tree
-outline, fixed frames, the full current state) is logged again at the start of every segment.
+outline, fixed frames, the full current state) is logged again at the start of every segment; a hot
+reload that replaces a recorded tree starts a new segment (a segment holds one layout per tree).
 docs/recording.md lists every entity.
 
 Lifecycle: `Recorder.attach(station, options)` after ``Station.build()``; `close()` after
@@ -39,6 +40,7 @@ from devices.interfaces import Camera
 
 if TYPE_CHECKING:
     from cell.station.runtime import Station
+    from cell.tree.tree import Tree
 
 log = logging.getLogger("cell.recording")
 
@@ -209,6 +211,12 @@ class Recorder:
 
     def _watch_new_trees(self) -> None:
         """A tree the station built after recording started (a PackML acting state's tree, a reload)."""
+        watched_keys = {w.key for w in self.trees.trees}
+        fresh = [(key or tree.tree_id, tree) for key, tree in self.station.trees.items()
+                 if id(tree) not in self._tree_ids]
+        if self.sink.current is not None and any(key in watched_keys for key, _ in fresh):
+            self._new_segment_for(fresh)
+            return
         for key, tree in self.station.trees.items():
             if id(tree) not in self._tree_ids:
                 watched = self.trees.watch(tree, key or tree.tree_id)
@@ -217,6 +225,18 @@ class Recorder:
                     self.trees.full_state(self._tick, self._time, [watched])
                 self._send_blueprint()
         self._tree_ids = {id(tree) for tree in self.station.trees.values()}
+
+    def _new_segment_for(self, fresh: list[tuple[str, Tree]]) -> None:
+        """A reload replaced a recorded tree: its layout (the snapshot's node names) is static in a
+        segment, so the new version starts a new segment and each segment keeps one layout per tree."""
+        for key, tree in fresh:
+            self.trees.watch(tree, key)
+        self._tree_ids = {id(tree) for tree in self.station.trees.values()}
+        self.sink.blueprint = self._blueprint()
+        with self.batch.lock:
+            self.stats.chunks += self.batch.send(self.sink.rec)   # what the old version did: its segment
+        self.sink.rotate(self._time)
+        self._begin_segment()
 
     def _on_telemetry(self, topic: str, payload: dict[str, Any]) -> None:
         if self._closed:
