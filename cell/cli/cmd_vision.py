@@ -1,7 +1,8 @@
 """``cell vision measure`` and ``cell vision locate``: the part vision run on saved images.
 
 For commissioning a station (does the camera see the parts the way the catalog says?) and for
-tests. Both take the image, the part catalog and the plane's scale in mm per pixel; ``--json``
+tests. Both take the image, the part catalog and the plane: a scale in mm per pixel, or the
+station's homography file (positions in the robot base frame); ``--json``
 prints the result as one JSON object, ``--overlay OUT.png`` saves a picture of what was found.
 """
 
@@ -29,8 +30,12 @@ def register(cli: CommandSet) -> None:
         p = cli.command(name, help_text, handler, group="vision")
         p.add_argument("image", metavar="IMAGE", help="image file (PNG, BMP, TIFF, JPEG; mono or colour)")
         p.add_argument("--catalog", required=True, metavar="C.toml", help="part catalog (TOML)")
-        p.add_argument("--scale", required=True, metavar="MM_PER_PX",
-                       help="plane scale in mm per pixel (positions are mm from the image's top-left corner)")
+        plane = p.add_mutually_exclusive_group(required=True)
+        plane.add_argument("--scale", metavar="MM_PER_PX",
+                           help="plane scale in mm per pixel (positions are mm from the image's top-left corner)")
+        plane.add_argument("--homography", metavar="PLANE.json",
+                           help="image-to-robot plane map from `cell calibrate homography` (positions are mm in "
+                                "the robot base frame; the image is undistorted first when the file says so)")
         p.add_argument("--json", action="store_true", help="print the result as JSON")
         p.add_argument("--overlay", metavar="OUT.png", help="save a picture of what was found")
 
@@ -40,9 +45,8 @@ def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     import cv2
 
     from devices.parts import Catalog
-    from skills.vision.plane import ImagePlane
 
-    scale = _scale(args.scale)
+    plane, undistort = _plane(args)
     catalog = Catalog.load(args.catalog)
     path = Path(args.image)
     if not path.is_file():
@@ -54,7 +58,26 @@ def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
         raise CellError(f"{path}: cannot read the image (not an image file, or a format OpenCV cannot decode)")
     if image.size == 0 or min(image.shape[:2]) < 2:
         raise CellError(f"{path}: the image is empty")
-    return image, catalog, ImagePlane.from_scale(scale)
+    if undistort is not None:
+        image = undistort.image(image)
+    return image, catalog, plane
+
+
+def _plane(args: argparse.Namespace) -> tuple[Any, Any]:
+    from skills.vision.plane import ImagePlane
+
+    if args.homography is None:
+        return ImagePlane.from_scale(_scale(args.scale)), None
+    from skills.calibration.errors import CalibrationError
+    from skills.quality.camera_plane import plane_from_homography_file
+
+    path = Path(args.homography)
+    if not path.is_file():
+        raise CellError(f"--homography {path}: no such file")
+    try:
+        return plane_from_homography_file(path)
+    except (CalibrationError, OSError) as exc:
+        raise CellError(f"--homography: {exc}") from None
 
 
 def _scale(text: str) -> float:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -74,6 +75,20 @@ class CameraPlane:
         return self.undistort.image(image) if self.undistort is not None else image
 
 
+def plane_from_homography_file(path: Path) -> tuple[ImagePlane, Any]:
+    """The image plane of a ``cell calibrate homography`` file, and the undistorter its image points
+    need (None when they were raw). Raises `CalibrationError` with the file's path and line."""
+    from skills.calibration.files import load_homography
+
+    cal, camera_file = load_homography(path)
+    undistort = None
+    if cal.undistorted and camera_file is not None:
+        from skills.calibration.undistort import Undistorter
+
+        undistort = Undistorter.from_file(path.parent / camera_file)
+    return ImagePlane.from_homography(cal.matrix), undistort
+
+
 def _rotation_between(a: Pose, b: Pose) -> float:
     turn = a.rotation_matrix().T @ b.rotation_matrix()
     return math.acos(max(-1.0, min(1.0, (float(np.trace(turn)) - 1.0) / 2.0)))
@@ -92,18 +107,12 @@ def read_camera_plane(station: Any, camera: str, poses: dict[str, Pose]) -> Came
             raise t.error("mm_per_px", "give either homography or mm_per_px, not both")
         path = t.get_path("homography")
         from skills.calibration.errors import CalibrationError
-        from skills.calibration.files import load_homography
 
         try:
-            cal, camera_file = load_homography(path)
+            plane, undistort = plane_from_homography_file(path)
         except (CalibrationError, OSError) as exc:
+            # A bad file is reported by the loader itself, with the calibration file's path and line.
             raise t.error("homography", str(exc)) from None
-        # A bad file is reported by the loader itself, with the calibration file's path and line.
-        if cal.undistorted and camera_file is not None:
-            from skills.calibration.undistort import Undistorter
-
-            undistort = Undistorter.from_file(path.parent / camera_file)
-        plane = ImagePlane.from_homography(cal.matrix)
         source = str(path.name)
     else:
         scale = t.get_float("mm_per_px", positive=True)

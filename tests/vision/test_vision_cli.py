@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 from vision_scenes import CATALOG_TEXT, catalog, flange_frame, measure_frame
 
@@ -61,6 +63,45 @@ def test_locate_prints_every_part_as_json(files: dict[str, Path]) -> None:
     assert sorted(p["part"] for p in doc["parts"]) == ["bracket", "disc"]
     assert all(list(p) == ["part", "x_mm", "y_mm", "angle_deg", "score"] for p in doc["parts"])
     assert (files["root"] / "pick_overlay.png").stat().st_size > 0
+
+
+def test_locate_with_the_station_homography_answers_in_the_robot_frame(files: dict[str, Path]) -> None:
+    # Commissioning as on the station: touch marks, fit the plane with `cell calibrate homography`, then
+    # locate with that file. The simulated flange camera knows where every pixel is on the table.
+    scene = [(CAT["bracket"].nominal, -80.0, 0.0, 20.0), (CAT["disc"].nominal, 70.0, 0.0, 5.0)]
+    image, view, placed = flange_frame(scene)
+    root = files["root"]
+    cv2.imwrite(str(root / "pick_h.png"), image)
+    marks = [(u, v) for u in (40.0, 640.0, 1240.0) for v in (40.0, 360.0, 680.0)]
+    table = view.to_table(np.array(marks))
+    (root / "marks.csv").write_text("u,v,x,y\n" + "".join(f"{u},{v},{float(x)!r},{float(y)!r}\n" for (u, v), (x, y)
+                                                         in zip(marks, table)))
+    fit = cell("calibrate", "homography", str(root / "marks.csv"), "-o", str(root / "plane.json"),
+               "--image-size", "1280x720")
+    assert fit.returncode == 0, fit.stderr
+    proc = cell("vision", "locate", str(root / "pick_h.png"), "--catalog", str(files["catalog"]),
+                "--homography", str(root / "plane.json"), "--json")
+    assert proc.returncode == 0, proc.stderr
+    found = {p["part"]: (p["x_mm"], p["y_mm"]) for p in json.loads(proc.stdout)["parts"]}
+    assert sorted(found) == ["bracket", "disc"]
+    for part, truth in zip(("bracket", "disc"), placed):
+        x, y = truth.centroid_mm()
+        assert math.hypot(found[part][0] - x, found[part][1] - y) < 0.2, (part, found[part], (x, y))
+
+
+def test_scale_and_homography_exclude_each_other_and_a_bad_file_is_named(files: dict[str, Path]) -> None:
+    both = cell("vision", "locate", str(files["pick"]), "--catalog", str(files["catalog"]), "--scale", "0.1",
+                "--homography", "plane.json")
+    assert both.returncode == 2 and "not allowed with argument" in both.stderr
+    neither = cell("vision", "locate", str(files["pick"]), "--catalog", str(files["catalog"]))
+    assert neither.returncode == 2 and "one of the arguments --scale --homography is required" in neither.stderr
+    missing = cell("vision", "locate", str(files["pick"]), "--catalog", str(files["catalog"]),
+                   "--homography", str(files["root"] / "nowhere.json"))
+    assert missing.returncode != 0 and "nowhere.json: no such file" in missing.stderr
+    broken = files["root"] / "broken_plane.json"
+    broken.write_text('{"kind": "homography", "format": 1, "matrix": [[0, 0, 0], [0, 0, 0], [0, 0, 1]]}\n')
+    bad = cell("vision", "locate", str(files["pick"]), "--catalog", str(files["catalog"]), "--homography", str(broken))
+    assert bad.returncode != 0 and str(broken) in bad.stderr and "singular" in bad.stderr, bad.stderr
 
 
 def test_without_json_the_answer_is_for_a_person(files: dict[str, Path]) -> None:
