@@ -1,7 +1,8 @@
 """The station clock: the one source of time for skills, built-in timers and simulated devices.
 
 `SimClock` advances a fixed step per tick, so a simulated run is reproducible and runs as fast as
-the CPU allows; `WallClock` reads `time.monotonic()` for the daemon on real devices. Both satisfy
+the CPU allows; `WallClock` reads `time.monotonic()` for real devices (its `advance()` keeps the tick
+rate; the daemon paces its own loop and never calls it). Both satisfy
 `devices.base.Clock`, the protocol devices are written against.
 """
 
@@ -36,18 +37,32 @@ class SimClock:
 
 
 class WallClock:
-    """Real monotonic time; `advance()` is a no-op so the same tick loop drives both clocks."""
+    """Real monotonic time. `advance()` waits for the next tick boundary, so the same tick loop that
+    runs a simulation flat out runs real devices at the station's tick rate (one tick per `step_s`)."""
 
     simulated = False
 
     def __init__(self, step_s: float = 0.02) -> None:
+        if not step_s > 0:
+            raise ValueError(f"clock step must be positive, got {step_s!r}")
         self.step_s = float(step_s)
         self._origin = time.monotonic()
+        self._next: float | None = None
 
     def now(self) -> float:
         return time.monotonic() - self._origin
 
     def advance(self, steps: int = 1) -> float:
+        """Sleep until the next boundary of a fixed schedule (at most `steps` periods). A tick that
+        overran by more than a period starts the next one at once and the schedule restarts from now:
+        late ticks are not made up in a burst."""
+        now = time.monotonic()
+        due = (now if self._next is None else self._next) + self.step_s * steps
+        if due - now > 0:
+            time.sleep(due - now)
+            self._next = due
+        else:
+            self._next = now if now - due > self.step_s else due
         return self.now()
 
 

@@ -19,7 +19,7 @@ from cell.tree.status import IDLE, RUNNING, SUCCESS, Status
 from devices.base import OpStatus
 from devices.geometry import Pose
 from devices.interfaces import Robot, VacuumGripper
-from skills.targets import POSE_REF, StationTargets, station_targets
+from skills.targets import POSE_REF, StationTargets, announce_target, station_targets
 
 WAIT = "wait"
 
@@ -101,7 +101,11 @@ class _GripperMove(Skill):
     def move(self, robot: Robot, pose: Pose) -> Callable[[], OpStatus[None]]:
         speed = self.get_input("speed") or self.targets.motion.linear_speed
         accel = self.get_input("accel") or self.targets.motion.linear_accel
-        return lambda: robot.move_linear(pose, speed, accel)
+
+        def start() -> OpStatus[None]:
+            announce_target(self, robot, pose=pose)
+            return robot.move_linear(pose, speed, accel)
+        return start
 
     def wait_vacuum(self, gripper: VacuumGripper, detected: bool, what: str) -> Callable[[], str | None]:
         """Passes once the sensor reads `detected`; `what` after the vacuum timeout."""

@@ -21,7 +21,14 @@ from cell.tree.status import IDLE, RUNNING, SUCCESS, Status
 from devices.base import OpStatus
 from devices.geometry import Pose
 from devices.interfaces import Robot
-from skills.targets import JOINTS_REF, POSE_REF, NamedTarget, StationTargets, station_targets
+from skills.targets import (
+    JOINTS_REF,
+    POSE_REF,
+    NamedTarget,
+    StationTargets,
+    announce_target,
+    station_targets,
+)
 
 _SPEED_HELP = "speed: mm/s for a linear move, rad/s for a joint move; 0 = the station's [motion] default"
 _ACCEL_HELP = "acceleration: mm/s^2 or rad/s^2; 0 = the station's [motion] default"
@@ -89,12 +96,14 @@ class MoveTo(Skill):
                 raise ValueError(f"not moving: {problem}")
             self.set_output("target", pose)
             self.log(f"move linear to {pose}")
+            announce_target(self, robot, pose=pose)
             return robot.move_linear(pose, speed or defaults.linear_speed, accel or defaults.linear_accel)
         joints = self.targets.joint_target(joints_ref)
         problem = StationTargets.check_joints(robot, joints)
         if problem:
             raise ValueError(f"not moving: {problem}")
         self.log(f"move joints to {';'.join(f'{j:.4f}' for j in joints)}")
+        announce_target(self, robot, joints=joints)
         return robot.move_joints(joints, speed or defaults.joint_speed, accel or defaults.joint_accel)
 
     def update(self) -> Status:

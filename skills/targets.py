@@ -204,3 +204,17 @@ def station_targets(node: Any) -> StationTargets:
         cached = StationTargets.from_station(station)
         station.extra["targets"] = cached
     return cached
+
+
+def announce_target(node: Any, robot: Robot, *, pose: Pose | None = None,
+                    joints: Sequence[float] | None = None) -> None:
+    """Tell the station's observers what a robot is about to be commanded to (the recorder draws it as
+    ``cell/ROBOT/target`` or ``robot/ROBOT/target_joints``). Called right before the move command."""
+    telemetry = node.ctx.services.get("telemetry")
+    if telemetry is None:
+        return
+    role = str(getattr(robot, "name", "robot"))
+    if pose is not None:
+        telemetry.publish("target", robot=role, pose=pose)
+    elif joints is not None:
+        telemetry.publish("target", robot=role, joints=[float(j) for j in joints])

@@ -12,7 +12,7 @@ from typing import Any
 from cell.cli.main import CommandSet
 from cell.errors import CellError
 from cell.station.runtime import Station, StationOptions
-from cell.tree.status import RUNNING, status_name
+from cell.tree.status import FAILURE, RUNNING, status_name
 
 
 def register(cli: CommandSet) -> None:
@@ -20,7 +20,8 @@ def register(cli: CommandSet) -> None:
                     description="Run a station: build its devices (real, or simulated with --sim), check its "
                                 "tree, and tick it at the station's rate until the job is done (with --parts N "
                                 "on a simulated world: N parts), the tree finishes, or --max-sim-s passes. "
-                                "Ends with one summary line (JSON with --json).")
+                                "Ends with a summary (one JSON line with --json); a tree that fails says why "
+                                "(\"failure\") and exits 1.")
     p.add_argument("station", metavar="STATION", help="a name in trees/, or a path to the station's .toml/.xml")
     p.add_argument("--sim", action="store_true", help="simulate every device on the station's [sim] world")
     p.add_argument("--parts", type=int, default=None, metavar="N", help="simulated parts to run (sim only)")
@@ -120,6 +121,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         outcome = "time_limit"
     summary: dict[str, Any] = {"station": config.name, "result": outcome, "sim": args.sim}
+    if result is FAILURE:
+        summary["failure"] = _failure_reason(station)
     summary.update(station.summary())
     summary.update(_record_summary(records, interrupted))
     # A simulated world that can grade the part records against its truth does (errors, mismatches).
@@ -136,7 +139,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
     else:
         print(format_summary(summary))
+    if result is FAILURE:
+        return 1
     return 0 if not station.alarms.active() or args.sim else 1
+
+
+def _failure_reason(station: Station) -> str:
+    """Why the tree failed: the last reason a node gave (a skill's `fail`), as the daemon reports it."""
+    warning = next((e for e in reversed(station.events.events) if e.kind == "warning"), None)
+    if warning is None:
+        return "the main tree failed (no node gave a reason)"
+    return f"{warning.source}: {warning.message}"
 
 
 def format_summary(summary: dict[str, Any]) -> str:

@@ -25,7 +25,7 @@ from cell.tree.status import FAILURE, RUNNING, SUCCESS, Status
 from devices.base import Device, DeviceFault, OpStatus
 from devices.geometry import Pose
 from devices.interfaces import Camera, Robot
-from skills.targets import StationTargets, station_targets
+from skills.targets import StationTargets, announce_target, station_targets
 
 T = TypeVar("T")
 Steps = Generator[None, None, T]
@@ -152,6 +152,7 @@ class ProcedureSkill(Skill):
         if problem:
             raise StepFailed("not_moving", f"{what}: {problem}")
         motion = self.targets.motion
+        announce_target(self, robot, pose=pose)
         status = robot.move_linear(pose, speed or motion.linear_speed, accel or motion.linear_accel)
         self.moving = (robot, status)
         # The robot's own timeouts bound the move; the skill's timeout_ms bounds it again.

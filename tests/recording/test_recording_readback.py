@@ -19,6 +19,7 @@ from recording_kit import make_station, run_recorded, statuses, verify
 from cell.recording import Recorder
 from cell.recording.readback import Segment, node_statuses, read_segment
 from cell.station.runtime import Station
+from devices.geometry import Pose
 
 TICKS = 700
 CHOSEN = (1, 137, 250, 402, 611)
@@ -63,6 +64,7 @@ def test_entities_and_timelines(recorded: dict[str, Any]) -> None:
                 "/io/robot/digital_in0", "/io/robot/tool_out0", "/cell", "/cell/robot", "/cell/robot/tcp",
                 "/cell/robot/poses/pick", "/cell/robot/workspace", "/robot/robot/joints", "/robot/robot/state",
                 "/packml/state", "/packml/state_number", "/cameras/fixed_cam/image",
+                "/cell/robot/target", "/robot/robot/target_joints",
                 "/cameras/fixed_cam/overlays/contours", "/cameras/fixed_cam/overlays/circles",
                 "/cameras/fixed_cam/overlays/arrows", "/cameras/fixed_cam/overlays/points",
                 "/cameras/fixed_cam/overlays/labels", "/parts/measurements/width_mm", "/parts/verdicts"}
@@ -99,6 +101,22 @@ def test_signals_pose_and_clock_at_chosen_ticks(recorded: dict[str, Any]) -> Non
     times = dict(seg.times("/log/tree"))
     for tick, when in times.items():
         assert when == pytest.approx((tick - 1) * 0.02, abs=1e-9)
+
+
+def test_commanded_targets_are_the_station_poses(recorded: dict[str, Any]) -> None:
+    from cell.station.config import load_station_config
+
+    seg: Segment = recorded["segment"]
+    config = load_station_config(recorded["path"].parent / "trees" / "demo.toml")
+    poses = config.params.table("poses")
+    pick = Pose.parse(poses.raw("pick"))
+    # Pick goes above the part (approach_mm) and then down to it: both targets were commanded.
+    targets = [tuple(round(v * 1000, 3) for v in value[0])
+               for _, value in seg.rows("/cell/robot/target", "Transform3D:translation")]
+    assert (pick.x, pick.y, pick.z) in targets, targets
+    assert any(t[:2] == (pick.x, pick.y) and t[2] > pick.z for t in targets), targets
+    home = seg.rows("/robot/robot/target_joints", "Scalars:scalars")
+    assert home and len(home[0][1]) == 6
 
 
 def test_the_tree_is_logged_compactly(recorded: dict[str, Any]) -> None:
