@@ -98,8 +98,10 @@ class RecordingOptions:
         return opts
 
     def check(self) -> None:
-        if self.segment_mb < 0 or self.segment_s < 0:
-            raise CellError("recording segment limits must be >= 0 (0: no limit)")
+        for option, key, value in (("--record-segment-mb", "segment_mb", self.segment_mb),
+                                   ("--record-segment-s", "segment_s", self.segment_s)):
+            if value < 0:
+                raise CellError(f"{option} / [recording] {key}: must be >= 0 (0: no limit), got {value:g}")
         if self.snapshot_s < self.flush_s:
             # A snapshot is written with a flush; asking for more often would only mean "every flush".
             self.snapshot_s = self.flush_s

@@ -100,7 +100,7 @@ class RecordingSink:
             self.segments.append(path)
             targets.append(rr.FileSink(path))
         if self._viewer_url is not None:
-            targets.append(rr.GrpcSink(self._viewer_url))
+            targets.append(viewer_sink(self._viewer_url))
         self.rec.set_sinks(*targets, default_blueprint=self.blueprint)
         self.segment_started_s = now_s
 
@@ -113,7 +113,7 @@ class RecordingSink:
         what another thread logs meanwhile is buffered by the SDK and goes to the next segment.
         """
         if self._viewer_url is not None:
-            self.rec.set_sinks(rr.GrpcSink(self._viewer_url))
+            self.rec.set_sinks(viewer_sink(self._viewer_url))
         else:
             self.rec.disconnect()
 
@@ -155,6 +155,14 @@ class RecordingSink:
         self._closed = True
         self.flush(wait_s=CLOSE_FLUSH_S)
         self.rec.disconnect()
+
+
+def viewer_sink(url: str) -> Any:
+    """The SDK's sink to a viewer at `url`; a URL it cannot use is the user's error, said as one."""
+    try:
+        return rr.GrpcSink(url)
+    except (RuntimeError, ValueError) as exc:
+        raise CellError(f"--rerun-connect {url}: {exc}; for example rerun+http://127.0.0.1:9876/proxy") from None
 
 
 def spawn_viewer(rec: rr.RecordingStream, port: int) -> str:

@@ -20,7 +20,9 @@ import numpy as np
 from skills.calibration.errors import CalibrationError
 from skills.calibration.points import as_points, check_pairs, label_of, spread
 
-MIN_POINTS = 3
+# Three pairs fix a rigid transform exactly, with no residual left to show a bad pair: one more is the
+# least that can be checked (issue 13: fewer than 4 points is an error).
+MIN_POINTS = 4
 RECOMMENDED_POINTS = 6
 
 

@@ -83,7 +83,8 @@ def test_nearly_collinear_and_too_few_are_warned() -> None:
 
 
 @pytest.mark.parametrize(("src", "dst", "message"), [
-    ([[0, 0, 0], [1, 0, 0]], [[0, 0, 0], [1, 0, 0]], "2 point pairs; need at least 3"),
+    ([[0, 0, 0], [1, 0, 0]], [[0, 0, 0], [1, 0, 0]], "2 point pairs; need at least 4"),
+    ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "3 point pairs; need at least 4"),
     ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 0], [1, 0, 0]], "3 points on one side and 2 on the other"),
     ([[0, 0, 0], [1, 0, 0], [0, float("nan"), 0]], [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "not a finite number"),
     ([[0, 0], [1, 0], [0, 1]], [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "expected N x 3"),

@@ -42,6 +42,8 @@ def test_cell_run_records_and_reports_the_segments(tmp_path: Path, capsys: pytes
     (["--rerun-spawn"], "--rerun-spawn: there is no display here"),
     (["--record", "out.txt"], "a recording file ends in .rrd"),
     (["--record", "no/such/dir/out.rrd"], "does not exist"),
+    (["--rerun-connect", "foo://bar"], "--rerun-connect foo://bar: invalid endpoint"),
+    (["--record", "out.rrd", "--record-segment-mb", "-3"], "--record-segment-mb / [recording] segment_mb: must be >= 0"),
 ])
 def test_sink_errors_are_clear(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
                                argv: list[str], message: str) -> None:
