@@ -14,6 +14,7 @@ from modbus_waits import wait_until
 from pymodbus.framer import FramerRTU
 from pymodbus.pdu import DecodePDU, ModbusPDU
 from pymodbus.pdu.register_message import (
+    ReadHoldingRegistersRequest,
     ReadInputRegistersRequest,
     WriteMultipleRegistersRequest,
     WriteSingleRegisterRequest,
@@ -160,6 +161,31 @@ def test_exception_response_names_the_exception(clock: SimClock) -> None:
             assert line.arms[2].target() == (0.0, 0.0, 0.0)
             sent = WriteMultipleRegistersRequest(address=1, registers=[0, 12000, 0], dev_id=2)
             assert times_sent(line, sent) == 1               # an exception is an answer: no retry
+        finally:
+            bus.close()
+
+
+def test_status_in_a_holding_register_is_read_with_fc03(clock: SimClock) -> None:
+    # A slave whose firmware keeps its busy flag in holding register 20, bit 2 ([registers] status =
+    # { function = 3, address = 20, mask = 4 }): the master polls it with FC03 on the wire.
+    from devices.modbus.registers import FC_READ_HOLDING_REGISTERS, ReadPoint, RegisterMap
+
+    registers = RegisterMap(status=ReadPoint(FC_READ_HOLDING_REGISTERS, 20, 0x0004))
+    with SimSlaveLine(clock, units=(2,), registers=registers) as line:
+        bus = SlaveArmBus("slave_bus", BusSettings(port=line.master_port, timeout_s=0.25, retries=1,
+                                                   poll_interval_s=0.005, registers=registers),
+                          {"conveyor_2": 2}, clock)
+        try:
+            bus.connect(3.0)
+            arm = bus.arm("conveyor_2")
+            assert finished(arm.write_angles(30.0, 0.0, 0.0)).success
+            poll = ReadHoldingRegistersRequest(address=20, count=1, dev_id=2)
+            assert wait_until(lambda: times_sent(line, poll) >= 2)
+            assert times_sent(line, ReadInputRegistersRequest(address=0, count=1, dev_id=2)) == 0
+            assert arm.status().busy
+            clock.advance(100)                               # 30 deg at 90 deg/s are done after 1 s
+            assert wait_until(lambda: arm.status().done)
+            assert line.arms[2].angles() == (30.0, 0.0, 0.0)
         finally:
             bus.close()
 
