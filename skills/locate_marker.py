@@ -57,8 +57,9 @@ def _matrix(params: Params, key: str, shape: tuple[int, ...]) -> np.ndarray:
     return m
 
 
-def camera_models(station: Any) -> tuple[CameraModel, CameraModel, float]:
-    """(left, right, max reprojection px) from a station's ``[vision.markers]`` or ``[vision.stereo]``."""
+def camera_models(station: Any) -> tuple[CameraModel, CameraModel, float, StereoRig | None]:
+    """(left, right, max reprojection px, rig) from a station's ``[vision.markers]`` or ``[vision.stereo]``;
+    the rig (None with explicit projections) prepares the frames (rectified for a calibrated rig)."""
     vision = station.table("vision")
     markers = vision.table("markers", {})
     max_px = markers.get_float("max_reprojection_px", 2.0, positive=True)
@@ -72,13 +73,14 @@ def camera_models(station: Any) -> tuple[CameraModel, CameraModel, float]:
                 dist = np.asarray(markers.get_floats(f"{side}_distortion", [0.0] * 5), dtype=float)
             models.append(CameraModel(p, k, dist))
         markers.finish()
-        return models[0], models[1], max_px
+        return models[0], models[1], max_px, None
     markers.finish()
     if "stereo" not in vision:
         raise vision.error("markers", "LocateMarker3D needs left_projection and right_projection in "
                                       "[vision.markers], or a [vision.stereo] rig")
-    left, right = projections_from_rig(StereoRig.from_params(vision.table("stereo")))
-    return CameraModel(left), CameraModel(right), max_px
+    rig = StereoRig.from_params(vision.table("stereo"))
+    left, right = projections_from_rig(rig)
+    return CameraModel(left), CameraModel(right), max_px, rig
 
 
 class LocateMarker3D(StereoGrab):
@@ -99,13 +101,14 @@ class LocateMarker3D(StereoGrab):
         super().__init__(name)
         self.models: tuple[CameraModel, CameraModel] | None = None
         self.max_px = 2.0
+        self.rig: StereoRig | None = None
 
     def setup(self, **kwargs: Any) -> None:
         station = self.ctx.services.get("station")
         if station is None:
             raise NodeError(self, "the cameras' calibration comes from the station file: run in a station")
         try:
-            left, right, self.max_px = camera_models(station)
+            left, right, self.max_px, self.rig = camera_models(station)
         except ConfigError as exc:
             raise NodeError(self, str(exc)) from None
         self.models = (left, right)
@@ -120,6 +123,8 @@ class LocateMarker3D(StereoGrab):
         if colour not in DEFAULT_COLOURS:
             return self.fail(f"colour must be one of {', '.join(DEFAULT_COLOURS)}, got {colour!r}")
         left, right = left_frame.image, right_frame.image
+        if self.rig is not None:
+            left, right = self.rig.prepare(left, right)
         if left.ndim != 3 or right.ndim != 3:
             return self.fail("colour markers need colour images (the cameras give mono frames)")
         found = locate_markers(left, right, *self.models, colours={colour: DEFAULT_COLOURS[colour]},

@@ -80,7 +80,8 @@ class LocateObjects3D(StereoGrab):
     def use_pair(self, left: Frame, right: Frame) -> Status:
         assert self.rig is not None
         s = self.settings
-        located = locate_objects(left.image, right.image, self.rig, min_area_px=s.min_area_px,
+        left_image, right_image = self.rig.prepare(left.image, right.image)
+        located = locate_objects(left_image, right_image, self.rig, min_area_px=s.min_area_px,
                                  max_row_px=s.max_row_px, depth_range_mm=s.depth_mm)
         seen = [SeenObject(Pose(*obj.robot_mm), obj, mm_per_px(obj, self.rig)) for obj in located]
         seen.sort(key=lambda o: (o.pose.x ** 2 + o.pose.y ** 2, o.pose.x, o.pose.y))

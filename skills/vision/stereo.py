@@ -11,7 +11,9 @@ the image moments of its binary region (eq. 5-6), and uses the centroids' dispar
 Image coordinates are OpenCV's (x = column, y = row, pixel centres at integers); the paper's moment
 formula names the row u and the column v, which only swaps labels. The pair is assumed rectified
 (parallel cameras, equal focal lengths, same rows), as the paper's rig is; matching the two images'
-objects uses that: a pair lies on (nearly) the same row and has a positive disparity.
+objects uses that: a pair lies on (nearly) the same row and has a positive disparity. A real rig is
+only nearly parallel: with ``file = "calib/stereo.json"`` (from ``cell calibrate stereo``) the rig is
+the rectified pair of that calibration, and `StereoRig.prepare` rectifies each frame pair first.
 """
 
 from __future__ import annotations
@@ -41,6 +43,11 @@ class StereoRig:
     R: np.ndarray
     t: np.ndarray
     focal_y_px: float | None = None
+    rectifier: Rectifier | None = None      # a calibrated real rig: frames are rectified before use
+
+    def prepare(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The frame pair as this model sees it: rectified when the rig came from a calibration file."""
+        return (left, right) if self.rectifier is None else self.rectifier.apply(left, right)
 
     def __post_init__(self) -> None:
         if not (self.focal_px > 0 and self.baseline_mm > 0):
@@ -64,28 +71,87 @@ class StereoRig:
             baseline_mm = 60.0
             rotation = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]   # robot <- left camera (or rotvec_rad)
             translation_mm = [0.0, 0.0, 350.0]
+
+        or, for a calibrated real rig, ``file = "calib/stereo.json"`` (``cell calibrate stereo``, relative
+        to the station file) instead of the first four keys, with ``rotation``/``translation_mm`` still
+        placing the left camera in the robot frame.
         """
+        if "file" in params:
+            return _rig_from_file(params)
         focal = params.get_float("focal_px", positive=True)
         focal_y = params.get_float("focal_y_px", None, positive=True)
         u0, v0 = params.get_floats("principal_point_px", length=2)
         baseline = params.get_float("baseline_mm", positive=True)
-        if "rotation" in params and "rotvec_rad" in params:
-            raise params.error("rotvec_rad", "give either rotation (a 3x3 matrix) or rotvec_rad, not both")
-        if "rotvec_rad" in params:
-            rotation, _ = cv2.Rodrigues(np.asarray(params.get_floats("rotvec_rad", length=3), dtype=float))
-        else:
-            rows = params.raw("rotation", [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-            try:
-                rotation = np.asarray(rows, dtype=float)
-            except (TypeError, ValueError):
-                raise params.error("rotation", "expected a 3x3 matrix of numbers") from None
-            if rotation.shape != (3, 3) or not np.all(np.isfinite(rotation)):
-                raise params.error("rotation", f"expected a 3x3 matrix of numbers, got shape {rotation.shape}")
-            if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-4) or np.linalg.det(rotation) < 0:
-                raise params.error("rotation", "not a rotation matrix (R R^T must be I, det R = +1)")
-        translation = np.asarray(params.get_floats("translation_mm", [0.0, 0.0, 0.0], length=3))
+        rotation, translation = _robot_from_left(params)
         params.finish()
-        return cls(focal, u0, v0, baseline, np.asarray(rotation), translation, focal_y)
+        return cls(focal, u0, v0, baseline, rotation, translation, focal_y)
+
+
+@dataclass(frozen=True, eq=False)
+class Rectifier:
+    """OpenCV's undistort-and-rectify maps of both cameras (``cv2.initUndistortRectifyMap``)."""
+
+    left_maps: tuple[np.ndarray, np.ndarray]
+    right_maps: tuple[np.ndarray, np.ndarray]
+
+    def apply(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (cv2.remap(left, *self.left_maps, cv2.INTER_LINEAR),
+                cv2.remap(right, *self.right_maps, cv2.INTER_LINEAR))
+
+
+def _robot_from_left(params: Params) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) of eq. (4): robot <- left camera, from ``rotation`` (3x3) or ``rotvec_rad``, ``translation_mm``."""
+    if "rotation" in params and "rotvec_rad" in params:
+        raise params.error("rotvec_rad", "give either rotation (a 3x3 matrix) or rotvec_rad, not both")
+    if "rotvec_rad" in params:
+        rotation, _ = cv2.Rodrigues(np.asarray(params.get_floats("rotvec_rad", length=3), dtype=float))
+    else:
+        rows = params.raw("rotation", [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+        try:
+            rotation = np.asarray(rows, dtype=float)
+        except (TypeError, ValueError):
+            raise params.error("rotation", "expected a 3x3 matrix of numbers") from None
+        if rotation.shape != (3, 3) or not np.all(np.isfinite(rotation)):
+            raise params.error("rotation", f"expected a 3x3 matrix of numbers, got shape {rotation.shape}")
+        if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-4) or np.linalg.det(rotation) < 0:
+            raise params.error("rotation", "not a rotation matrix (R R^T must be I, det R = +1)")
+    translation = np.asarray(params.get_floats("translation_mm", [0.0, 0.0, 0.0], length=3), dtype=float)
+    return np.asarray(rotation, dtype=float), translation
+
+
+def _rig_from_file(params: Params) -> StereoRig:
+    """The rectified pair of a ``cell calibrate stereo`` file; (R, t) in the table still place the
+    (unrectified) left camera in the robot frame.
+
+    ``cv2.stereoRectify`` turns both cameras about their centres into one parallel pair: the left
+    camera's rectified frame is ``R1`` times its own, so robot <- rectified is ``R R1^T`` with the same
+    origin; f, u0, v0 are P1's and the baseline is ``-P2[0,3] / P2[0,0]`` (OpenCV's P2 = K' [I | -b e_x]).
+    """
+    from cell.errors import CellError
+    from skills.calibration.files import load_stereo
+
+    for key in ("focal_px", "focal_y_px", "principal_point_px", "baseline_mm"):
+        if key in params:
+            raise params.error(key, "comes from the calibration file: give either file or the numbers")
+    path = params.get_path("file")
+    try:
+        cal = load_stereo(path)
+    except (CellError, OSError) as exc:   # the loader's errors name the calibration file and its line
+        raise params.error("file", str(exc)) from None
+    rotation, translation = _robot_from_left(params)
+    params.finish()
+    p1, p2 = np.asarray(cal.proj_left, dtype=float), np.asarray(cal.proj_right, dtype=float)
+    baseline = -p2[0, 3] / p2[0, 0]
+    if not baseline > 0:
+        raise params.error("file", f"{path}: its right camera is not to the right of the left one "
+                                   f"(rectified baseline {baseline:.3f} mm): were the image sets swapped?")
+    size = tuple(int(v) for v in cal.image_size)
+    maps = [cv2.initUndistortRectifyMap(cam.camera_matrix, cam.dist_coeffs, rect, proj, size, cv2.CV_32FC1)
+            for cam, rect, proj in ((cal.left, cal.rect_left, p1), (cal.right, cal.rect_right, p2))]
+    rectifier = Rectifier((maps[0][0], maps[0][1]), (maps[1][0], maps[1][1]))
+    return StereoRig(float(p1[0, 0]), float(p1[0, 2]), float(p1[1, 2]), float(baseline),
+                     rotation @ np.asarray(cal.rect_left, dtype=float).T, translation,
+                     focal_y_px=float(p1[1, 1]), rectifier=rectifier)
 
 
 @dataclass(frozen=True, eq=False)
