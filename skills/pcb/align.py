@@ -88,7 +88,7 @@ class IBVSAlign(ProcedureSkill):
             raise StepFailed("bad_target", "target is x;y and size is w;h (2 numbers each)")
         surface_z = self.get_input("surface_z")
         k = ee.intrinsics(camera.resolution())
-        image = yield from self.grab(camera)
+        image = ee.prepare((yield from self.grab(camera)))
         pose = robot.tcp_pose()
         centre, rot = ee.camera_centre(pose), ee.camera_rotation(pose)
         depth = centre[2] - surface_z
@@ -124,7 +124,7 @@ class IBVSAlign(ProcedureSkill):
             goal = Pose(pose.x + float(d[0]), pose.y + float(d[1]), pose.z, pose.rx, pose.ry, pose.rz)
             yield from self.move(robot, goal, f"servo step {command.iteration}")
             yield from self.pause(self.get_input("settle_ms") / 1000.0)
-            image = yield from self.grab(camera)
+            image = ee.prepare((yield from self.grab(camera)))
             pose = robot.tcp_pose()
             centre, rot = ee.camera_centre(pose), ee.camera_rotation(pose)
             depth = centre[2] - surface_z

@@ -5,7 +5,8 @@ lens it has, and the laser calibration. Read once per station from its ``[calibr
     laser = "pcb_repair_laser.json"        # cell vision laser-calibrate (docs/laser-calibration.md)
     camera_offset_mm = [0.0, -40.0, 140.0] # optical centre in the tool frame (hand-eye), mm
     camera_mount_yaw_deg = 0.0             # camera x axis from the tool x axis, about the tool z axis
-    camera_dfov_deg = 55.0                 # diagonal field of view (Logitech C270 datasheet)
+    camera_dfov_deg = 55.0                 # diagonal field of view (Logitech C270 datasheet), or:
+    # camera = "calib/pcb_camera.json"    # `cell calibrate camera`: its intrinsics, and IBVS frames undistorted
 
 The tool point is the hot-air nozzle's tip; the camera looks straight down (paper 2.1: camera and
 lasers fixed on the end-effector). Image x runs along the tool's x axis and image y against its y
@@ -21,9 +22,11 @@ from typing import Any
 
 import numpy as np
 
+from cell.errors import CellError
 from cell.tree.node import Node
 from devices.geometry import Pose
 from devices.params import Params
+from skills.calibration.undistort import Undistorter
 from skills.vision.ibvs import CameraIntrinsics, looking_down_rotation
 from skills.vision.laser import LaserCalibration, load_calibration
 
@@ -43,20 +46,45 @@ class EndEffector:
     dfov_deg: float = 55.0
     laser_file: Path | None = None
     laser: LaserCalibration | None = field(default=None, compare=False)
+    camera_file: Path | None = None
+    undistorter: Undistorter | None = field(default=None, compare=False)
 
     @classmethod
     def from_params(cls, table: Params, station_dir: Path) -> EndEffector:
         d = cls()
         offset = table.get_floats("camera_offset_mm", list(d.camera_offset_mm), length=3)
         yaw = math.radians(table.get_float("camera_mount_yaw_deg", 0.0, min=-360.0, max=360.0))
+        if "camera" in table and "camera_dfov_deg" in table:
+            raise table.error("camera_dfov_deg", "give either camera (a camera file) or camera_dfov_deg, not both")
         dfov = table.get_float("camera_dfov_deg", d.dfov_deg, min=1.0, max=170.0)
+        camera_file = table.get_path("camera", None, base=station_dir)
         laser_file = table.get_path("laser", None, base=station_dir)
+        table.finish()   # a misspelt key is an error, not a silent default
         # A bad file is reported by its own path, line and key.
         laser = load_calibration(laser_file) if laser_file is not None else None
-        return cls((offset[0], offset[1], offset[2]), yaw, dfov, laser_file, laser)
+        undistorter = None
+        if camera_file is not None:
+            try:
+                undistorter = Undistorter.from_file(camera_file)
+            except (CellError, OSError) as exc:
+                raise table.error("camera", str(exc)) from None
+        return cls((offset[0], offset[1], offset[2]), yaw, dfov, laser_file, laser, camera_file, undistorter)
 
     def intrinsics(self, resolution: tuple[int, int]) -> CameraIntrinsics:
-        return CameraIntrinsics.from_diagonal_fov(resolution[0], resolution[1], self.dfov_deg)
+        """The camera's pinhole model: the calibrated one (of the undistorted frames) when [calibration]
+        names a camera file, else the one the datasheet's field of view gives."""
+        if self.undistorter is None:
+            return CameraIntrinsics.from_diagonal_fov(resolution[0], resolution[1], self.dfov_deg)
+        size = tuple(self.undistorter.image_size)
+        if tuple(resolution) != size:
+            raise ValueError(f"the camera file {self.camera_file} is for {size[0]}x{size[1]} images; the camera "
+                             f"gives {resolution[0]}x{resolution[1]}")
+        return CameraIntrinsics.from_matrix(self.undistorter.camera_matrix, resolution[0], resolution[1])
+
+    def prepare(self, image: np.ndarray) -> np.ndarray:
+        """A frame as `intrinsics` describes it: lens distortion removed when the camera is calibrated.
+        (The laser depth model is fitted on raw frames and takes them as they come.)"""
+        return self.undistorter.image(image) if self.undistorter is not None else image
 
     def camera_centre(self, tool: Pose) -> tuple[float, float, float]:
         """The optical centre in the robot frame, mm."""

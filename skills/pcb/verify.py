@@ -45,7 +45,7 @@ class VerifyRemoved(ProcedureSkill):
         if len(target) != 2 or len(size) != 2:
             raise StepFailed("bad_target", "target is x;y and size is w;h (2 numbers each)")
         surface_z = self.get_input("surface_z")
-        image = yield from self.grab(camera)
+        image = ee.prepare((yield from self.grab(camera)))
         pose = robot.tcp_pose()
         k = ee.intrinsics(camera.resolution())
         centre, rot = ee.camera_centre(pose), ee.camera_rotation(pose)

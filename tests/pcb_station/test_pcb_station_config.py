@@ -89,6 +89,9 @@ def _job_and_calibration_error(tmp_path: Path, **files: object) -> str:
     ('"SOIC-8" = "8:4, 1.5:15"', '"SOIC-8" = "8:4; 1.5:15"', "job.profiles.SOIC-8: profile"),
     ('"SOIC-8" = 1.5', '"SOIC-8" = -1.5', "job.heights_mm.SOIC-8"),
     ('camera_dfov_deg = 55.0 ', 'camera_dfov_deg = "wide" ', "calibration.camera_dfov_deg: expected a number"),
+    ('camera_dfov_deg = 55.0 ', 'camera_dfov_dgs = 55.0 ', "calibration.camera_dfov_dgs: unknown key"),
+    ('camera_dfov_deg = 55.0 ', 'camera_dfov_deg = 55.0\ncamera = "cam.json" ',
+     "calibration.camera_dfov_deg: give either camera (a camera file) or camera_dfov_deg"),
 ])
 def test_config_errors_say_where(tmp_path: Path, old: str, new: str, words: str) -> None:
     message = _job_and_calibration_error(tmp_path, replace={old: new})
@@ -104,6 +107,32 @@ def test_file_errors_say_where(tmp_path: Path) -> None:
     message = _job_and_calibration_error(tmp_path / "c",
                                          board="ref,x_mm,y_mm,size_x_mm,size_y_mm,remove\nR1,10,10,2,1,no\n")
     assert "no component is flagged for removal" in message
+
+
+def test_a_calibrated_camera_gives_the_intrinsics_and_undistorts_the_ibvs_frames(tmp_path: Path) -> None:
+    import numpy as np
+
+    from skills.calibration.files import save
+    from skills.calibration.intrinsics import CameraCalibration
+
+    k = np.array([[820.0, 0.0, 318.0], [0.0, 818.0, 243.0], [0.0, 0.0, 1.0]])
+    cal = CameraCalibration(camera_matrix=k, dist_coeffs=np.array([-0.2, 0.05, 0.0, 0.0, 0.0]), image_size=(640, 480),
+                            rms_px=0.1, model="k1k2p1p2k3", board=None, views=[], residuals=np.zeros((0, 4)))
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    save(cal, tmp_path / "pcb_camera.json")
+    config = load_station_config(write_station(tmp_path, replace={
+        'camera_dfov_deg = 55.0 ': f'camera = "{tmp_path / "pcb_camera.json"}" '}))
+    ee = EndEffector.from_params(config.table("calibration"), config.directory)
+    assert ee.undistorter is not None
+    intrinsics = ee.intrinsics((640, 480))
+    assert (intrinsics.fx, intrinsics.cx) == (ee.undistorter.camera_matrix[0, 0], ee.undistorter.camera_matrix[0, 2])
+    with pytest.raises(ValueError, match="is for 640x480 images; the camera gives 1280x720"):
+        ee.intrinsics((1280, 720))
+    # The IBVS frames are remapped through the lens model; without a camera file they pass unchanged.
+    grid = np.zeros((480, 640), np.uint8)
+    grid[:, ::40] = 255
+    assert not np.array_equal(ee.prepare(grid), grid)
+    assert EndEffector().prepare(grid) is grid
 
 
 def test_the_station_does_not_start_with_a_bad_config(tmp_path: Path) -> None:
