@@ -25,7 +25,8 @@ def register(cli: CommandSet) -> None:
     p.add_argument("paths", nargs="+", metavar="PATH", help="scenario files, or folders holding them")
     p.add_argument("--json", action="store_true", help="one JSON object per scenario, then a summary object")
     p.add_argument("--record", metavar="DIR", default=None,
-                   help="write a rerun recording of each scenario to DIR/NAME-0001.rrd (docs/recording.md)")
+                   help="write a rerun recording of each scenario to DIR/FOLDER-NAME-0001.rrd: its path below the "
+                        "scenarios' common folder (docs/scenarios.md, docs/recording.md)")
     p.add_argument("--log", action="store_true", help="print each scenario's event log")
 
 
@@ -49,10 +50,12 @@ def scenario_files(paths: list[str]) -> list[Path]:
 
 def cmd_scenario_run(args: argparse.Namespace) -> int:
     from cell.scenario.loader import load_scenario
+    from cell.scenario.recording_names import recording_names
     from cell.scenario.report import result_lines
     from cell.scenario.runner import run_scenario
 
     files = scenario_files(args.paths)
+    names = recording_names(files)
     record_dir = Path(args.record) if args.record else None
     if record_dir is not None:
         record_dir.mkdir(parents=True, exist_ok=True)
@@ -63,9 +66,9 @@ def cmd_scenario_run(args: argparse.Namespace) -> int:
     passed = failed = broken = known = 0
     wall_start = time.monotonic()
     sim_total = 0.0
-    for path in files:
+    for path, name in zip(files, names):
         try:
-            result = run_scenario(load_scenario(path), record_dir=record_dir)
+            result = run_scenario(load_scenario(path), record_dir=record_dir, record_name=name)
         except (CellError, ConfigError, ConfigErrors) as exc:
             broken += 1
             lines = error_lines(exc)

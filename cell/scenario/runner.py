@@ -45,6 +45,7 @@ from cell.scenario.model import (
 )
 from cell.scenario.model import Event as TimelineEvent
 from cell.scenario.process import Forces, Observers, ProcessSpec, ScenarioProcess, StationProcess
+from cell.scenario.recording_names import recording_name
 from cell.scenario.result import ScenarioResult
 from cell.scenario.scripted import plan_substitutions
 from cell.scenario.signals import RECORD_COUNTS, Signals, record_counts, summary_value, world_truth
@@ -63,20 +64,28 @@ ORIGIN = "scenario"
 Process = ScenarioProcess
 
 
-def run_scenario(scenario: Scenario, *, record_dir: Path | None = None) -> ScenarioResult:
-    """Run `scenario` once; `SourceErrors` when it cannot run on its station (a hook that does not exist)."""
+def run_scenario(scenario: Scenario, *, record_dir: Path | None = None,
+                 record_name: str | None = None) -> ScenarioResult:
+    """Run `scenario` once; `SourceErrors` when it cannot run on its station (a hook that does not exist).
+
+    With `record_dir`, the run is recorded to ``record_dir/record_name-0001.rrd`` ...; `record_name` is
+    by default the scenario's folder and file name (`recording_name`); a run of several scenarios
+    passes the names of `recording_names`, so no two share one.
+    """
     with tempfile.TemporaryDirectory(prefix="cell-scenario-") as tmp:
-        return ScenarioRun(scenario, Path(tmp) / "records.sqlite", record_dir).execute()
+        return ScenarioRun(scenario, Path(tmp) / "records.sqlite", record_dir, record_name).execute()
 
 
 class ScenarioRun:
-    def __init__(self, scenario: Scenario, db_path: Path, record_dir: Path | None) -> None:
+    def __init__(self, scenario: Scenario, db_path: Path, record_dir: Path | None,
+                 record_name: str | None = None) -> None:
         self.scenario = scenario
         self.db_path = db_path
         self.record_path: Path | None = None
         if record_dir is not None:
-            stem = scenario.path.name.removesuffix(".toml").removesuffix(".scenario")
-            self.record_path = Path(record_dir) / f"{stem}.rrd"
+            # Never the file name alone: every station's folder has a normal_cycle, and a second
+            # normal_cycle-0001.rrd would be numbered on as a later segment of the first.
+            self.record_path = Path(record_dir) / f"{record_name or recording_name(scenario.path)}.rrd"
         self.registry = NodeRegistry.default()
         self.forces = Forces()
         self.spec: ProcessSpec | None = None

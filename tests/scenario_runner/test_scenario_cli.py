@@ -103,7 +103,7 @@ def test_run_exits_0_when_every_scenario_passes_and_records_each(folder: Path, t
     assert "1 passed, 0 failed in" in done.stdout
     assert "command Hold" in done.stdout                     # --log prints the event log
     segments = sorted(p.name for p in record.glob("*.rrd"))
-    assert segments == ["a_passes-0001.rrd"]
+    assert segments == ["scenarios-a_passes-0001.rrd"]     # its folder too (docs/scenarios.md)
     assert (record / segments[0]).stat().st_size > 1000
 
 
