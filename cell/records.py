@@ -294,6 +294,36 @@ def read_all_parts(path: str | Path) -> list[PartRecord]:
     return [PartRecords._record(row) for row in rows]
 
 
+STEP_COLUMNS = ("part_id", "step", "location", "wall", "station_time", "data")
+
+
+def read_all_steps(path: str | Path) -> list[dict[str, Any]]:
+    """Every part's steps with their timestamps (wall clock and station time), in the order they
+    happened, for `cell parts --steps`; read-only."""
+    p = Path(path)
+    if not p.is_file():
+        raise CellError(f"no part database at {p}")
+    try:
+        db = sqlite3.connect(f"file:{p}?mode=ro", uri=True, timeout=5.0)
+        try:
+            rows = db.execute(f"SELECT {', '.join(STEP_COLUMNS)} FROM steps ORDER BY rowid").fetchall()
+        finally:
+            db.close()
+    except sqlite3.Error as exc:
+        raise CellError(f"{p}: not a part database ({exc})") from None
+    return [{**dict(zip(STEP_COLUMNS, row)), "data": json.loads(row[5]) if row[5] else None} for row in rows]
+
+
+def steps_csv(steps: list[dict[str, Any]]) -> str:
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(STEP_COLUMNS)
+    for step in steps:
+        writer.writerow([json.dumps(step["data"]) if c == "data" and step["data"] is not None else step[c]
+                         for c in STEP_COLUMNS])
+    return out.getvalue()
+
+
 def to_csv(records: list[PartRecord]) -> str:
     out = io.StringIO()
     writer = csv.writer(out)

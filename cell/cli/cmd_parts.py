@@ -20,10 +20,13 @@ def register(cli: CommandSet) -> None:
     p.add_argument("--csv", action="store_true", help="CSV on stdout")
     p.add_argument("--json", action="store_true", help="JSON list on stdout")
     p.add_argument("--status", choices=("done", "in_progress", "interrupted"), help="only parts in this state")
+    p.add_argument("--steps", action="store_true",
+                   help="each part's steps with their timestamps: with --json a \"steps\" list per part, with "
+                        "--csv one row per step (part_id, step, location, wall, station_time, data)")
 
 
 def cmd_parts(args: argparse.Namespace) -> int:
-    from cell.records import default_db_path, read_all_parts, to_csv
+    from cell.records import default_db_path, read_all_parts, read_all_steps, steps_csv, to_csv
 
     if args.db:
         path = args.db
@@ -34,10 +37,21 @@ def cmd_parts(args: argparse.Namespace) -> int:
     records = read_all_parts(path)
     if args.status:
         records = [r for r in records if r.status == args.status]
-    if args.csv:
+    steps: dict[str, list[dict[str, object]]] = {}
+    if args.steps:
+        for step in read_all_steps(path):
+            steps.setdefault(str(step["part_id"]), []).append(step)
+    if args.csv and args.steps:
+        wanted = {r.id for r in records}
+        sys.stdout.write(steps_csv([s for r in records if r.id in wanted for s in steps.get(r.id, [])]))
+    elif args.csv:
         sys.stdout.write(to_csv(records))
     elif args.json:
-        print(json.dumps([r.to_json() for r in records]))
+        rows = [r.to_json() for r in records]
+        if args.steps:
+            for row in rows:
+                row["steps"] = [{k: v for k, v in s.items() if k != "part_id"} for s in steps.get(row["id"], [])]
+        print(json.dumps(rows))
     else:
         for r in records:
             reasons = ",".join(r.reasons or [])
