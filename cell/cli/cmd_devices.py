@@ -58,13 +58,14 @@ def cmd_check(args: argparse.Namespace) -> int:
     built: dict[str, Device] = {}
     failed: dict[str, CheckResult] = {}
     wanted = {target(r) for r in roles}
+    needs: dict[str, set[str]] = {}
     try:
-        built = build_devices(config, clock, only=wanted)
+        built = build_devices(config, clock, only=wanted, needs=needs)
     except Exception:
         # Find which device's table is wrong, one role at a time, so every other device is still checked.
         for role in sorted(wanted):
             try:
-                built.update(build_devices(config, clock, only={role}))
+                built.update(build_devices(config, clock, only={role}, needs=needs))
             except Exception as exc:
                 failed[role] = CheckResult(role, config.devices[role].kind, False, describe_error(exc), 0.0)
 
@@ -75,6 +76,13 @@ def cmd_check(args: argparse.Namespace) -> int:
             to_check[role] = (built[role], config.devices[role].kind)
     checked = {r.role: r for r in check_devices(to_check, args.timeout)}
     checked.update(failed)
+    # A device built on another (a gripper on the robot's I/O) cannot work when that one does not.
+    for role, result in list(checked.items()):
+        broken = sorted(d for d in {target(n) for n in needs.get(role, set())}
+                        if d != role and d in checked and not checked[d].ok)
+        if result.ok and broken:
+            checked[role] = CheckResult(role, result.kind, False, f"it works through {broken[0]}, which failed",
+                                        result.seconds)
 
     results: list[CheckResult] = []
     for role in roles:

@@ -90,12 +90,15 @@ def build_device(spec: DeviceSpec, clock: Clock, station_dir: Path, *, world: Wo
 
 
 def build_devices(config: StationConfig, clock: Clock, *, world: World | None = None,
-                  only: set[str] | None = None) -> dict[str, Device]:
-    """Every device of the station (or the roles in `only` and what they depend on), unconnected."""
+                  only: set[str] | None = None, needs: dict[str, set[str]] | None = None) -> dict[str, Device]:
+    """Every device of the station (or the roles in `only` and what they depend on), unconnected.
+    `needs`, when given, is filled with the roles each device was built on (a gripper on its robot's I/O)."""
     built: dict[str, Device] = {}
     building: list[str] = []
 
     def lookup(role: str) -> Device:
+        if needs is not None and building:
+            needs.setdefault(building[-1], set()).add(role)
         if role in built:
             return built[role]
         if role not in config.devices:

@@ -94,6 +94,19 @@ def test_a_silent_controller_is_reported_within_the_timeout(tmp_path: Path, sile
     assert code == 1 and not row["ok"] and "no answer" in row["error"]
 
 
+def test_a_device_built_on_a_failed_one_fails_too(tmp_path: Path, silent_peer: str,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    path = station(tmp_path, "\n".join([
+        f'robot = {{ kind = "ur_rtde", host = "{silent_peer}" }}', 'io = "robot"',
+        'gripper = { kind = "io_vacuum", io = "robot", output = "tool_out0", sensor = "tool_in0" }',
+        'replay = { kind = "image_folder", path = "frames" }']))
+    code, out, _ = run(capsys, str(path), "--timeout", "1", "--json")
+    rows = {row["role"]: row for row in json.loads(out)["devices"]}
+    assert code == 1 and not rows["robot"]["ok"]
+    assert not rows["gripper"]["ok"] and rows["gripper"]["error"] == "it works through robot, which failed"
+    assert rows["replay"]["ok"]
+
+
 def test_a_bad_device_table_is_that_devices_error(tmp_path: Path, emulator: URControllerEmulator,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
     path = station(tmp_path, f'robot = {{ kind = "ur_rtde", host = "{emulator.host}" }}\n'
