@@ -138,7 +138,8 @@ class MoveHome(MoveTo):
 class WaitForStandstill(Skill):
     """RUNNING until the robot stands still (a halted move has braked to rest), then `settle_ms` more;
     commands nothing. FAILURE with the reason after `timeout_ms`. A robot in a protective stop that has
-    come to rest counts as still: this waits for motion, not for the fault to go."""
+    come to rest counts as still: this waits for motion, not for the fault to go. With the link to the robot
+    down nothing can be seen: FAILURE at once, with that reason."""
 
     PORTS = (
         InputPort("settle_ms", INT, 0, "time to wait once the arm is still (a part let go falls, a cup releases)"),
@@ -159,7 +160,11 @@ class WaitForStandstill(Skill):
 
     def update(self) -> Status:
         now = self.clock.now()
-        if self.dev("robot").state().moving:
+        state = self.dev("robot").state()
+        if state.mode == "DISCONNECTED":
+            # The last report may say "moving" and nothing refreshes it: waiting would only time out.
+            return self.fail("cannot see whether the arm is at rest: the link to the robot is down")
+        if state.moving:
             self.still_since = None
             if (now - self.started) * 1000.0 >= self.get_input("timeout_ms"):
                 return self.fail(f"the robot still moves {self.get_input('timeout_ms')} ms after it was asked "

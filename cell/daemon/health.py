@@ -67,9 +67,10 @@ class DeviceHealth:
 
     def motion_causes(self) -> list[str]:
         """One sentence per robot in motion now (asked now, not at the last poll: a command is applied
-        before this tick's poll, and a move that ended last tick must not block it)."""
+        before this tick's poll, and a move that ended last tick must not block it). A robot with a
+        standing fault is a cause already, and its last report of motion may be stale (a lost link)."""
         return [f"{role}: still moving (it has not come to rest since it was halted)"
-                for role, robot in self._robots if _moves(robot)]
+                for role, robot in self._robots if role not in self.standing and _moves(robot)]
 
     def to_json(self) -> dict[str, dict[str, str] | None]:
         return {role: ({"code": self.standing[role].code, "reason": self.standing[role].reason}

@@ -9,8 +9,11 @@ once with the reason, as the real adapter refuses it before it reaches ur-rtde.
 
 Faults a test (or the QC world) injects through ``sim_*`` hooks: protective stop (the arm brakes
 along its path, the move fails, the safety mode reads PROTECTIVE_STOP), emergency stop (a faster
-stop, then the arm is powered off) and a program stopped on the pendant. The same model runs inside
-the UR controller emulator (`devices.ur.emulator`), there on the emulator's own wall clock.
+stop, then the arm is powered off), a program stopped on the pendant, and a lost link
+(`sim_link_lost` / `sim_restore_link`), which the simulator reports as the real adapter
+(`devices.ur.adapter`) does: the fault stands until the station calls `connect()` again. The same
+model runs inside the UR controller emulator (`devices.ur.emulator`), there on the emulator's own
+wall clock.
 
 Units: joints in rad, tool poses in mm and rotation vectors, linear speed mm/s, acceleration mm/s^2.
 Everything is a function of the injected clock: the same commands at the same times give the same
@@ -21,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -48,6 +51,11 @@ class MotionLimits:
     # the running move's acceleration: both stops are faster than a normal deceleration.
     protective_stop_factor: float = 2.0
     emergency_stop_factor: float = 4.0
+
+
+# The codes the real adapter gives a lost link: the link ended (``link_lost``), the controller time
+# froze (``stale``), a request or the worker went unanswered (``timeout``).
+LINK_FAULT_CODES = ("link_lost", "stale", "timeout")
 
 
 def ur_signals() -> dict[str, Direction]:
@@ -91,9 +99,25 @@ class SimUR5:
         self._mode = "RUNNING"
         self._safety = "NORMAL"
         self._program_running = True
+        # A lost link (sim_link_lost): the fault the adapter would report, the robot state it last
+        # heard, and whether the cable is still out.
+        self._link_fault: DeviceFault | None = None
+        self._last_state: RobotState | None = None
+        self._link_down = False
 
     # -- Device ---------------------------------------------------------------------------------
     def connect(self, timeout_s: float) -> None:
+        """Connect (again): after a lost link this is what clears its fault, once the link is back."""
+        if self._link_down:
+            # The link fault stays (the real adapter would then say not_connected: same refusals).
+            raise DeviceFault(self.name, "the controller refused the connection (the link is still down)",
+                              code="refused")
+        if self._mode == "RUNNING" and self._safety in ("NORMAL", "REDUCED"):
+            # ur-rtde uploads its control script on connect, unless the arm is stopped or powered off
+            # (`devices.ur.worker.Session`): a stopped program runs again.
+            self._program_running = True
+        self._link_fault = None
+        self._last_state = None
         self._connected = True
 
     def close(self) -> None:
@@ -102,7 +126,9 @@ class SimUR5:
         self._connected = False
 
     def fault(self) -> DeviceFault | None:
-        return fault_from_state(self.name, self.state())
+        if self._link_fault is not None:
+            return self._link_fault
+        return fault_from_state(self.name, self._live_state())
 
     # -- Robot ----------------------------------------------------------------------------------
     def joint_count(self) -> int:
@@ -168,6 +194,11 @@ class SimUR5:
         return tuple(float(v) for v in self._q)
 
     def state(self) -> RobotState:
+        """The robot's condition; after a lost link the last one reported, in mode DISCONNECTED (as the
+        real adapter: its controller time stops advancing) until a reconnect."""
+        return self._last_state if self._last_state is not None else self._live_state()
+
+    def _live_state(self) -> RobotState:
         return RobotState(mode=self._mode, safety=self._safety,
                           protective_stop=self._safety == "PROTECTIVE_STOP",
                           emergency_stop=self._safety in ("ROBOT_EMERGENCY_STOP", "SYSTEM_EMERGENCY_STOP"),
@@ -201,6 +232,8 @@ class SimUR5:
         if direction != "out":
             return OpStatus.failed(DeviceFault(self.name, f"{signal} is an input, it cannot be written",
                                                code="not_an_output"), description)
+        if self._link_fault is not None:
+            return OpStatus.failed(self._link_fault, description)
         if not self._connected:
             return OpStatus.failed(DeviceFault(self.name, "not connected", code="not_connected"), description)
         self._values[signal] = bool(value)
@@ -271,6 +304,34 @@ class SimUR5:
         self._mode = "RUNNING"
         self._program_running = True
 
+    def sim_link_lost(self, reason: str = "lost the RTDE link to the controller", code: str = "link_lost") -> None:
+        """The link to the controller goes (cable pulled, controller silent): what the real adapter sees.
+
+        The controller's program loses its client and brakes the arm along its path; the running move
+        fails with the adapter's link fault (`code`: ``link_lost``, or ``stale`` / ``timeout`` for a
+        controller that stopped answering); `fault()` reports it, moves and output writes are refused
+        with it, and `state()` keeps what the controller last reported, in mode DISCONNECTED. Nothing
+        reconnects by itself: after `sim_restore_link` the station must call `connect()`.
+
+        Unlike the adapter, the pose, joints and inputs keep reading the simulated arm (the real one
+        freezes them at the last report): the simulated worlds use these reads as their physics.
+        """
+        if code not in LINK_FAULT_CODES:
+            raise ValueError(f"link fault code {code!r}: expected one of {', '.join(LINK_FAULT_CODES)}")
+        self._link_down = True
+        if self._link_fault is not None:
+            return                               # the first loss stands, as in the adapter
+        self._last_state = replace(self._live_state(), mode="DISCONNECTED")
+        fault = DeviceFault(self.name, f"{reason}; reconnect to retry", code=code)
+        self._link_fault = fault
+        self._program_running = False            # the control script lost its client
+        if self._motion is not None:
+            self._brake(self._motion.accel, fault.reason, code=code)
+
+    def sim_restore_link(self) -> None:
+        """The link is back. The fault stays until the station calls `connect()` (no hidden reconnect)."""
+        self._link_down = False
+
     def sim_set_joints(self, joints: Sequence[float]) -> None:
         """Put the arm at `joints` at once (test setup; refused while moving)."""
         if self._motion is not None:
@@ -290,6 +351,8 @@ class SimUR5:
 
     # -- internals ------------------------------------------------------------------------------
     def _busy_or_faulted(self) -> tuple[str, str] | None:
+        if self._link_fault is not None:
+            return self._link_fault.reason, self._link_fault.code
         if not self._connected:
             return "not connected", "not_connected"
         fault = self.fault()

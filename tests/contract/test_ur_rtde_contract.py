@@ -9,6 +9,7 @@ from collections.abc import Iterator
 
 import pytest
 from io_contract import IOContract, IOHarness
+from link_contract import LinkHarness, LinkLossContract
 from robot_contract import RobotContract, RobotHarness
 
 from devices.geometry import Pose
@@ -34,20 +35,31 @@ def cell() -> Iterator[tuple[URControllerEmulator, URRobot]]:
         emulator.close()
 
 
+def _robot_harness(emulator: URControllerEmulator, robot: URRobot) -> RobotHarness:
+    home_pose = robot.tcp_pose()
+    return RobotHarness(
+        robot=robot, home_joints=HOME,
+        joint_target=(0.3, -1.65, 1.85, -1.75, -1.57, 0.25),
+        far_joint_target=(1.0, -1.7, 1.9, -1.8, -1.57, 0.3),
+        linear_target=home_pose.moved(dx=20.0, dy=-15.0, dz=-30.0),
+        unreachable_pose=Pose(2000.0, 0.0, 300.0, 0.0, math.pi, 0.0),
+        wait=_wall_wait, inject_protective_stop=emulator.protective_stop,
+        joint_speed=1.5, joint_accel=6.0, slow_joint_speed=0.6, linear_speed=150.0,
+        linear_accel=1500.0, move_timeout_s=4.0)
+
+
 class TestURRtdeRobot(RobotContract):
     @pytest.fixture
     def harness(self, cell: tuple[URControllerEmulator, URRobot]) -> RobotHarness:
+        return _robot_harness(*cell)
+
+
+class TestURRtdeLinkLoss(LinkLossContract):
+    @pytest.fixture
+    def link(self, cell: tuple[URControllerEmulator, URRobot]) -> LinkHarness:
         emulator, robot = cell
-        home_pose = robot.tcp_pose()
-        return RobotHarness(
-            robot=robot, home_joints=HOME,
-            joint_target=(0.3, -1.65, 1.85, -1.75, -1.57, 0.25),
-            far_joint_target=(1.0, -1.7, 1.9, -1.8, -1.57, 0.3),
-            linear_target=home_pose.moved(dx=20.0, dy=-15.0, dz=-30.0),
-            unreachable_pose=Pose(2000.0, 0.0, 300.0, 0.0, math.pi, 0.0),
-            wait=_wall_wait, inject_protective_stop=emulator.protective_stop,
-            joint_speed=1.5, joint_accel=6.0, slow_joint_speed=0.6, linear_speed=150.0,
-            linear_accel=1500.0, move_timeout_s=4.0)
+        return LinkHarness(arm=_robot_harness(emulator, robot), drop_link=emulator.drop_link,
+                           restore_link=emulator.restore_link)
 
 
 class TestURRtdeDigitalIO(IOContract):

@@ -7,6 +7,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 from io_contract import IOContract, IOHarness
+from link_contract import LinkHarness, LinkLossContract
 from robot_contract import RobotContract, RobotHarness
 
 from cell.clock import SimClock
@@ -32,18 +33,29 @@ def sim_robot() -> Iterator[tuple[SimClock, SimUR5]]:
     robot.close()
 
 
+def _robot_harness(clock: SimClock, robot: SimUR5) -> RobotHarness:
+    home_pose = robot.tcp_pose()
+    return RobotHarness(
+        robot=robot, home_joints=HOME,
+        joint_target=(0.4, -1.6, 1.8, -1.7, -1.57, 0.2),
+        far_joint_target=(1.2, -1.7, 1.9, -1.8, -1.57, 0.3),
+        linear_target=home_pose.moved(dx=40.0, dy=-30.0, dz=-60.0),
+        unreachable_pose=Pose(2000.0, 0.0, 300.0, 0.0, math.pi, 0.0),
+        wait=_stepper(clock, robot), inject_protective_stop=robot.sim_protective_stop)
+
+
 class TestSimUR5Robot(RobotContract):
     @pytest.fixture
     def harness(self, sim_robot: tuple[SimClock, SimUR5]) -> RobotHarness:
+        return _robot_harness(*sim_robot)
+
+
+class TestSimUR5LinkLoss(LinkLossContract):
+    @pytest.fixture
+    def link(self, sim_robot: tuple[SimClock, SimUR5]) -> LinkHarness:
         clock, robot = sim_robot
-        home_pose = robot.tcp_pose()
-        return RobotHarness(
-            robot=robot, home_joints=HOME,
-            joint_target=(0.4, -1.6, 1.8, -1.7, -1.57, 0.2),
-            far_joint_target=(1.2, -1.7, 1.9, -1.8, -1.57, 0.3),
-            linear_target=home_pose.moved(dx=40.0, dy=-30.0, dz=-60.0),
-            unreachable_pose=Pose(2000.0, 0.0, 300.0, 0.0, math.pi, 0.0),
-            wait=_stepper(clock, robot), inject_protective_stop=robot.sim_protective_stop)
+        return LinkHarness(arm=_robot_harness(clock, robot), drop_link=robot.sim_link_lost,
+                           restore_link=robot.sim_restore_link)
 
 
 class TestSimUR5DigitalIO(IOContract):

@@ -155,3 +155,82 @@ def test_home_outside_the_limits_is_refused() -> None:
     with pytest.raises(ValueError, match="joint 0"):
         SimUR5(SimClock(), home=(7.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     assert math.isfinite(SimUR5(SimClock()).tcp_pose().x)
+
+
+# -- a lost link (the shared behaviour is in tests/contract/link_contract.py) ------------------------
+def test_a_lost_link_brakes_the_arm_at_the_move_acceleration() -> None:
+    clock, robot = make()
+    target = list(HOME)
+    target[0] += 2.0
+    status = robot.move_joints(target, 1.0, 2.0)
+    while clock.now() < 1.0:                      # at cruise speed 1 rad/s after 0.5 s
+        robot.step(clock.advance())
+    at_loss = robot.joint_positions()[0]
+    robot.sim_link_lost("cable pulled")
+    assert status.done and status.error is not None and status.error.code == "link_lost"
+    assert status.error.reason == "cable pulled; reconnect to retry"
+    for _ in range(100):
+        robot.step(clock.advance())
+    assert robot.sim_motion is None               # the controller brought it to rest
+    assert robot.joint_positions()[0] - at_loss == pytest.approx(0.25, abs=0.011)   # 1 rad/s at 2 rad/s^2
+
+
+def test_the_state_is_the_last_one_reported_until_a_reconnect() -> None:
+    clock, robot = make()
+    status = robot.move_joints((1.2, -1.7, 1.9, -1.8, -1.57, 0.3), 0.4, 3.0)
+    for _ in range(30):
+        robot.step(clock.advance())
+    lost_at = clock.now()
+    robot.sim_link_lost()
+    for _ in range(200):
+        robot.step(clock.advance())
+    assert status.error is not None
+    state = robot.state()
+    assert state.mode == "DISCONNECTED" and state.timestamp == lost_at
+    assert state.moving                           # what the controller said last, as the adapter keeps it
+    robot.sim_restore_link()
+    robot.connect(1.0)
+    state = robot.state()
+    assert state.mode == "RUNNING" and state.program_running and not state.moving
+    assert state.timestamp == clock.now()
+
+
+def test_outputs_keep_their_value_through_a_lost_link() -> None:
+    clock, robot = make()
+    assert robot.write("tool_out0", True).success      # the vacuum of a held part
+    robot.sim_link_lost()
+    refused = robot.write("tool_out0", False)
+    assert refused.error is not None and refused.error.code == "link_lost"
+    robot.step(clock.advance())
+    assert robot.read("tool_out0")                     # the controller keeps it on: the part stays held
+    robot.sim_restore_link()
+    robot.connect(1.0)
+    assert robot.read("tool_out0")
+
+
+def test_a_controller_timeout_is_reported_with_its_own_code() -> None:
+    _, robot = make()
+    robot.sim_link_lost("no answer within 1.0 s while waiting for a move_linear request", "timeout")
+    fault = robot.fault()
+    assert fault is not None and fault.code == "timeout"
+    assert robot.move_linear(robot.tcp_pose().moved(dz=-10.0), 100.0, 500.0).error.code == "timeout"  # type: ignore[union-attr]
+    robot.sim_link_lost("a second loss")          # the first fault stands
+    assert robot.fault() is fault
+    with pytest.raises(ValueError, match="link fault code"):
+        robot.sim_link_lost("x", "protective_stop")
+
+
+def test_a_reconnect_starts_the_program_again_unless_the_arm_is_stopped() -> None:
+    # As ur-rtde's connect: the control script is uploaded only to a running arm in a normal safety mode.
+    _, robot = make()
+    robot.sim_protective_stop()
+    robot.sim_link_lost()
+    robot.sim_restore_link()
+    robot.connect(1.0)
+    fault = robot.fault()
+    assert fault is not None and fault.code == "protective_stop"
+    robot.sim_unlock_protective_stop()
+    fault = robot.fault()
+    assert fault is not None and fault.code == "program_stopped"   # the loss stopped the script
+    robot.connect(1.0)
+    assert robot.fault() is None
