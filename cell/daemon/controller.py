@@ -18,7 +18,8 @@ starts. An acting state without a tree completes at once. Commands that bring th
 production (Clear, Reset, Start, Unhold, Unsuspend) are refused while a cause is still present: a
 device still reports a fault, a robot halted mid-move has not come to rest yet, or an interrupted part
 has not been acknowledged. Once accepted they
-acknowledge and clear the alarms (every cause is gone), so a fault that returns is a new alarm.
+acknowledge and clear the alarms (every cause is gone), so a fault that returns is a new alarm. A
+refusal for a lost link also starts a reconnect of that device (`cell.daemon.reconnect`).
 
 A skill that raises never ends the daemon: the station turns the errors it knows into alarms, and this
 controller turns any other exception into an ``exception`` alarm too.
@@ -37,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 from cell.alarms import Alarm, Event
 from cell.daemon.alarm_policy import REACTIONS, AlarmPolicy
 from cell.daemon.health import DeviceHealth, HealthChange
+from cell.daemon.reconnect import LINK_CODES, Reconnector
 from cell.daemon.requests import BadRequest, NotFound, Request, RequestQueue
 from cell.errors import CellError
 from cell.lifecycle import (
@@ -73,13 +75,14 @@ class StationController:
     """One station under the lifecycle. Build it on the thread that will tick it."""
 
     def __init__(self, station: Station, *, acting_ids: dict[PackMLState, str], policy: AlarmPolicy,
-                 sim_hooks: bool = False) -> None:
+                 sim_hooks: bool = False, connect_timeout_s: float = 10.0) -> None:
         self.station = station
         self.policy = policy
         self.sim_hooks = sim_hooks
         self.lifecycle = StationLifecycle(station.clock)
         self.requests = RequestQueue()
         self.health = DeviceHealth(station.devices)
+        self.reconnector = Reconnector(station.devices, connect_timeout_s)
         self._io = _digital_io(station)
         self.acting: dict[PackMLState, Tree] = {state: station.build_tree(tree_id)
                                                 for state, tree_id in acting_ids.items()}
@@ -108,6 +111,8 @@ class StationController:
         for request in self.requests.drain():
             self._apply(request)
         self._apply_new_version()
+        for role, outcome in self.reconnector.drain():
+            self._log(role, outcome, "device")
         for change in self.health.poll():
             self._on_health(change)
         self._tick_state()
@@ -129,9 +134,12 @@ class StationController:
             if cmd in RESUMING_COMMANDS and cmd in allowed:
                 causes = self.causes()
                 if causes:
+                    reconnecting = self._reconnect_lost_links()
+                    hint = (f"; reconnecting {', '.join(reconnecting)}: give {cmd.name} again once the fault "
+                            "is gone" if reconnecting else "")
                     raise CommandRefused(cmd.name, life.state, [c.name for c in allowed],
                                          f"{cmd.name} is refused while a cause is still present: "
-                                         + "; ".join(causes))
+                                         + "; ".join(causes) + hint)
             change = life.command(cmd, cause=origin)
         except CommandRefused as refusal:
             self._log("daemon", f"command {name!r} from {origin} refused: {refusal.reason}", "command")
@@ -148,6 +156,11 @@ class StationController:
         self._dirty = True
         return {"command": cmd.name, "entered": change.new.name, "state": life.state.name,
                 "state_number": life.state_number, "allowed": [c.name for c in life.allowed_commands()]}
+
+    def _reconnect_lost_links(self) -> list[str]:
+        """Start a reconnect for every device whose standing fault is a lost link (cell.daemon.reconnect)."""
+        return [role for role, fault in sorted(self.health.standing.items())
+                if fault.code in LINK_CODES and self.reconnector.start(role)]
 
     def causes(self) -> list[str]:
         """Why the station cannot go back toward production now (empty: nothing in the way)."""

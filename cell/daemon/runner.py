@@ -113,7 +113,8 @@ class Daemon:
             cleanup.append(("the station", lambda: self._close_station(station, records, persistence)))
             station.build()
             self.controller = controller = StationController(station, acting_ids=acting_ids, policy=policy,
-                                                             sim_hooks=opts.sim)
+                                                             sim_hooks=opts.sim,
+                                                             connect_timeout_s=opts.connect_timeout_s)
             station.connect(opts.connect_timeout_s)
             recorder = self._recorder(station)
             if recorder is not None:
@@ -217,6 +218,8 @@ class Daemon:
 
     def _close_station(self, station: Any, records: Any, persistence: StatePersistence) -> None:
         state = self.controller.lifecycle.state.name if self.controller is not None else S.Stopped.name
+        if self.controller is not None:
+            self.controller.reconnector.close()   # a reconnect still running must not race the close
         station.close()
         open_parts = [p.id for p in records.interrupt_open()]
         if not self._reported:

@@ -3,7 +3,8 @@
 
 The station aborts (no [alarms] entry for link_lost: a device fault aborts), the part stays in the
 gripper, and Clear is refused while the fault stands, which it does after the link is back: the
-adapter reconnects only when `connect()` is called, and the daemon calls it only at start.
+adapter reconnects only when `connect()` is called. A refused Clear starts a reconnect; with the
+cable back it succeeds and Clear is accepted.
 """
 
 from __future__ import annotations
@@ -50,10 +51,23 @@ def test_a_link_lost_mid_carry_aborts_keeps_the_part_and_clear_waits_for_a_recon
     code, refusal = cycle.command("clear")
     assert code == 409 and "cable pulled; reconnect to retry (link_lost)" in refusal["error"]
 
+    # That refusal started a reconnect, which fails while the cable is out; nothing reconnects by itself.
+    cycle.wait_for("the failed reconnect", lambda s: any("robot: reconnect failed" in e["message"]
+                                                         or "reconnect failed" in e["message"]
+                                                         for e in s["events"]), timeout_s=10)
     cycle.hook("robot", "restore_link")
     time.sleep(0.5)                                               # nobody reconnects meanwhile
     status = cycle.status()
     assert status["devices"]["robot"] is not None and status["devices"]["robot"]["code"] == "link_lost"
+    # Clear again with the cable back: refused, and a reconnect starts; then Clear is accepted.
     code, refusal = cycle.command("clear")
     assert code == 409 and "(link_lost)" in refusal["error"]
-    assert "Execute -> Aborting (Abort; alarm #" in cycle.log()
+    assert "reconnecting robot: give Clear again once the fault is gone" in refusal["error"]
+    cycle.wait_for("reconnected", lambda s: s["devices"]["robot"] is None and s["causes"] == [], timeout_s=15)
+    cycle.ok("clear")
+    cycle.wait_state("Stopped")
+    cycle.ok("reset")
+    cycle.wait_state("Idle")
+    assert cycle.status()["world"]["where"].get("gripper") == 1   # still held through all of it
+    log = cycle.log()
+    assert "Execute -> Aborting (Abort; alarm #" in log and "reconnected" in log
