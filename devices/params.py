@@ -71,6 +71,8 @@ class TomlSource:
             m = re.search(r"line (\d+)", str(exc))
             if m:
                 line = int(m.group(1))
+            elif "end of document" in str(exc):
+                line = max(1, len(self.text.splitlines()))   # tomllib names no line for the last one
             raise ConfigError(f"not valid TOML: {exc}", path=self.path, line=line) from None
         self._lines: dict[tuple[str, ...], int] = {}
         self._index()
