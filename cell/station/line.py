@@ -7,8 +7,8 @@ stations and the digital I/O wiring between them::
     description = "UR5 quality station between the SCARA's unloading section and the AMR"
     tick_hz = 50                              # every station ticks at the line's rate
 
-    [line.stations]                           # key = station file (a name in trees/, or a path
-    ur5 = "qc_line"                           # relative to this file)
+    [line.stations]                           # key = station file (a name: next to this file, else
+    ur5 = "qc_line"                           # in trees/; or a path relative to this file)
     scara = "line_scara"
 
     [line.wires]                              # input = { from = output, delay_s, jitter_s }
@@ -114,7 +114,12 @@ def load_line_config(path: str | Path) -> LineConfig:
         ref = table.get_str(key)
         if "." in key:
             raise table.error(key, "a station key names the station in wires as KEY.SIGNAL: no dots")
-        target = ref if not (ref.endswith(".toml") or "/" in ref) else str((path.parent / ref).resolve())
+        if ref.endswith(".toml") or "/" in ref:
+            target = str((path.parent / ref).resolve())
+        else:
+            # A bare name is the line's own station first (a copied line edits its copies), then trees/.
+            sibling = path.parent / f"{ref}.toml"
+            target = str(sibling.resolve()) if sibling.is_file() else ref
         try:
             stations[key] = load_station_config(target)
         except ConfigError:

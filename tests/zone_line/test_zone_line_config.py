@@ -168,3 +168,25 @@ def test_bad_line_files(tmp_path: Path, old: str, new: str, line: int, message: 
         LineHarness(load_line_config(path))
     assert message in str(err.value)
     assert err.value.path == str(path) and err.value.line == line
+
+
+def test_a_copied_line_uses_its_own_stations_not_the_ones_in_trees(tmp_path: Path,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    # A bare station name is looked up next to the line file first: editing a copy of the line and its
+    # stations must not silently run the originals in ./trees/.
+    import shutil
+
+    from cell.station.config import shipped_trees_dir
+
+    shipped = shipped_trees_dir()
+    line_text = (shipped / "line.toml").read_text(encoding="utf-8")
+    names = re.findall(r'^\w+ = "(\w+)"', line_text.split("[line.stations]", 1)[1].split("\n[", 1)[0], re.M)
+    assert names
+    for item in shipped.iterdir():
+        if item.is_file():
+            shutil.copy(item, tmp_path / item.name)
+        else:
+            shutil.copytree(item, tmp_path / item.name)
+    monkeypatch.chdir(shipped.parent)             # ./trees/ holds the originals
+    config = load_line_config(tmp_path / "line.toml")
+    assert {Path(s.path).parent for s in config.stations.values()} == {tmp_path}
