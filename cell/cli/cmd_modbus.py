@@ -34,8 +34,8 @@ def register(cli: CommandSet) -> None:
     angles = cli.command("write-angles", "send joint angles (FC16) to one slave arm controller",
                          _write_angles, group="modbus")
     _bus_arguments(angles)
-    angles.add_argument("angles", nargs=3, type=float, metavar="DEG",
-                        help="joint 1..3 angles in degrees, -180..180 (put them after --)")
+    angles.add_argument("angles", nargs="*", type=float, metavar="DEG",
+                        help="the three joint angles 1..3 in degrees, -180..180 (put them after --)")
     kind = cli.command("write-type", "send the object type (FC06) to one slave arm controller",
                        _write_type, group="modbus")
     _bus_arguments(kind)
@@ -55,6 +55,8 @@ def _bus_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _write_angles(args: argparse.Namespace) -> int:
+    if len(args.angles) != 3:
+        raise CellError(f"write-angles needs the three joint angles in degrees (after --), got {len(args.angles)}")
     def send(bus: SlaveArmBus) -> OpStatus[BusExchange]:
         a1, a2, a3 = args.angles
         return bus.arm("slave").write_angles(a1, a2, a3)

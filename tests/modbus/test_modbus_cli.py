@@ -61,6 +61,8 @@ def test_an_exception_response_is_an_error_line(clock: SimClock, capsys: pytest.
      "cannot open serial port /dev/no-such-modbus-port"),
     (["write-type", "--port", "/dev/null", "--unit", "0", "--type", "A"], "--unit must be 1..247"),
     (["write-angles", "--port", "/dev/null", "--unit", "1", "--", "0", "200", "0"], "joint 2 angle 200"),
+    (["write-angles", "--port", "/dev/null", "--unit", "1", "--", "1", "2"],
+     "write-angles needs the three joint angles in degrees (after --), got 2"),
 ])
 def test_bad_input_is_a_clean_error(argv: list[str], message: str, line: SimSlaveLine,
                                     capsys: pytest.CaptureFixture[str]) -> None:
