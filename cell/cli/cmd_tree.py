@@ -6,22 +6,28 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cell.cli.main import CommandSet
 from cell.clock import SimClock
-from cell.errors import CellError, SourceError, SourceErrors, error_lines
+from cell.errors import CellError, ConfigError, ConfigErrors, SourceError, SourceErrors, error_lines
 from cell.tree.node import NodeError, TreeContext
 from cell.tree.registry import NodeRegistry
 from cell.tree.status import RUNNING, TickResult, status_name
 
+if TYPE_CHECKING:
+    from cell.station.config import StationConfig
+
 
 def register(cli: CommandSet) -> None:
-    p = cli.command("validate", "check tree files; one PATH:LINE: error: MESSAGE line per problem", cmd_validate,
+    p = cli.command("validate", "check tree and station files; one PATH:LINE: error: MESSAGE line per problem",
+                    cmd_validate,
                     description="Check tree files against the registered nodes and their ports, without "
-                                "running them. A tree next to a station file (trees/NAME.xml + NAME.toml) is "
-                                "also checked against the station's device roles. Exit 0 when all are valid.")
-    p.add_argument("trees", nargs="+", metavar="TREE.xml")
+                                "running them. A station file (NAME.toml) is checked too: its config, its tree "
+                                "against the station's device roles and initial blackboard, and the trees its "
+                                "[lifecycle] table names; a tree next to a station file (trees/NAME.xml + "
+                                "NAME.toml) gets the same checks. Exit 0 when all are valid.")
+    p.add_argument("trees", nargs="+", metavar="TREE.xml|STATION.toml")
 
     p = cli.command("tick", "tick a tree's main tree on the simulated clock, without devices", cmd_tick,
                     description="Tick the main tree on the simulated clock (MS per tick) until it stops "
@@ -58,22 +64,73 @@ def _print_errors(exc: BaseException) -> None:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from cell.station.trees import validate_tree_file
-
     registry = NodeRegistry.default()
     problems = 0
     for path in args.trees:
-        try:
-            validate_tree_file(Path(path), registry)
-        except (SourceErrors, SourceError, CellError) as exc:
-            lines = error_lines(exc)
-            problems += len(lines)
-            for line in lines:
-                print(line)
+        lines = validation_problems(Path(path), registry)
+        problems += len(lines)
+        for line in lines:
+            print(line)
     if problems:
         print(f"{problems} problem{'s' if problems != 1 else ''} in {len(args.trees)} file(s)", file=sys.stderr)
         return 1
     return 0
+
+
+def validation_problems(path: Path, registry: NodeRegistry) -> list[str]:
+    """Every problem of a tree file or a station file, one ``PATH:LINE: error: MESSAGE`` line each."""
+    from cell.station.config import load_station_config
+    from cell.station.trees import validate_tree_file
+
+    try:
+        if path.suffix == ".toml":
+            return station_problems(load_station_config(path), registry)
+        station = path.with_suffix(".toml")
+        if station.is_file():
+            config = load_station_config(station)
+            if config.tree_path.resolve() == path.resolve():
+                return station_problems(config, registry)
+        validate_tree_file(path, registry)
+    except (SourceErrors, SourceError, CellError, ConfigError, ConfigErrors) as exc:
+        return error_lines(exc)
+    return []
+
+
+def station_problems(config: StationConfig, registry: NodeRegistry) -> list[str]:
+    """A station's tree (with its device roles and initial blackboard) and its [lifecycle] trees.
+
+    The tree's problems and the [lifecycle] table's are both reported; the daemon refuses either.
+    """
+    from cell.daemon.acting_trees import read_acting_trees
+    from cell.tree.builder import BuildOptions, build_tree
+    from cell.tree.document import load_document
+
+    lines: list[str] = []
+    try:
+        doc = load_document(config.tree_path)
+    except (SourceErrors, SourceError, CellError) as exc:
+        return error_lines(exc)   # no document: nothing else can be checked
+    roles: dict[str, type | None] = {role: None for role in config.devices}
+    try:
+        build_tree(doc, registry, BuildOptions(context=TreeContext(clock=SimClock()), initial=dict(config.blackboard),
+                                               device_roles=roles))
+    except (SourceErrors, SourceError, CellError) as exc:
+        lines.extend(error_lines(exc))
+    try:
+        acting = read_acting_trees(config, doc)
+    except (ConfigError, ConfigErrors) as exc:
+        lines.extend(error_lines(exc))
+        acting = {}
+    for tree_id in dict.fromkeys(acting.values()):
+        # An acting tree shares the main tree's blackboard in the daemon, so what it reads may be written
+        # by the main tree: its data flow is not checked alone (pass 1 has checked every definition).
+        try:
+            build_tree(doc, registry, BuildOptions(context=TreeContext(clock=SimClock()),
+                                                   initial=dict(config.blackboard), device_roles=roles,
+                                                   tree_id=tree_id, check_flow=False))
+        except (SourceErrors, SourceError, CellError) as exc:
+            lines.extend(error_lines(exc))
+    return list(dict.fromkeys(lines))  # each acting tree's build repeats the file's pass-1 problems
 
 
 def parse_set(items: list[str]) -> dict[str, Any]:
@@ -113,14 +170,10 @@ def cmd_tick(args: argparse.Namespace) -> int:
                 break
             clock.advance()
     except NodeError as exc:
+        # The error names the node (its path, type and FILE:LINE): scripts that fail while running
+        # arrive here too, wrapped by the node that ran them.
         tree.halt()
         raise CellError(f"tick {tree.ticks + 1}: {exc}") from None
-    except Exception as exc:
-        from cell.tree.script import ScriptError
-
-        if isinstance(exc, ScriptError):
-            raise CellError(f"tick {tree.ticks + 1}: script error: {exc}") from None
-        raise
     blackboard = tree.blackboard.to_json()
     result = {"status": status_name(status), "ticks": tree.ticks, "blackboard": blackboard}
     if args.json:

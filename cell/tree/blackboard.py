@@ -101,7 +101,9 @@ class Blackboard:
             journal.append((owner, k))
 
     def unset(self, key: str) -> None:
+        """Remove the entry: its value and the type ports gave it (BT.CPP erases the whole entry)."""
         owner, k = self.resolve(key)
+        owner.types.pop(k, None)
         if k in owner.values:
             del owner.values[k]
             if self.journal is not None:

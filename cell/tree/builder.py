@@ -10,6 +10,9 @@ Three passes, every problem collected and reported as ``PATH:LINE: error: MESSAG
    SubTree paths, SubTree model ports, blackboard scopes and remapping;
 3. data flow over the built tree: a ``{key}`` input that no port, script or initial value writes, and
    a key used with two different types.
+
+A pass-1 error does not stop passes 2 and 3; what depends on the broken element is skipped instead
+(see `build_tree`), so the report has no follow-on errors.
 """
 
 from __future__ import annotations
@@ -85,21 +88,45 @@ def resolve_spec(element: Element, registry: NodeRegistry) -> tuple[str, NodeSpe
     return name, spec, None
 
 
+@dataclass
+class DefinitionProblems:
+    """What pass 1 found: the errors, the elements they are on, and whether a broken element hides writes.
+
+    `opaque` is true when some broken element may write blackboard keys nobody can know (a node type
+    that is unknown, a script that does not compile, an attribute that is no port): then pass 3's
+    "no port writes {key}" check would report follow-on errors, so it is not run.
+    """
+
+    errors: list[SourceError] = field(default_factory=list)
+    broken: set[int] = field(default_factory=set)     # id() of elements with an error
+    opaque: bool = False
+
+
 def check_definitions(doc: TreeDocument, registry: NodeRegistry,
                       device_roles: Mapping[str, type | None] | None) -> list[SourceError]:
-    errors: list[SourceError] = []
+    return _check_definitions(doc, registry, device_roles).errors
+
+
+def _check_definitions(doc: TreeDocument, registry: NodeRegistry,
+                       device_roles: Mapping[str, type | None] | None) -> DefinitionProblems:
+    found = DefinitionProblems()
     for tree in doc.trees.values():
-        _check_element(tree.element.children[0], registry, device_roles, doc, errors, depth=1)
-    return errors
+        _check_element(tree.element.children[0], registry, device_roles, doc, found, depth=1)
+    return found
 
 
 def _check_element(element: Element, registry: NodeRegistry, device_roles: Mapping[str, type | None] | None,
-                   doc: TreeDocument, errors: list[SourceError], depth: int) -> None:
+                   doc: TreeDocument, found: DefinitionProblems, depth: int) -> None:
+    errors = found.errors
+    count_before = len(errors)
+
     def err(message: str) -> None:
         errors.append(SourceError(element.source, element.line, message))
+        found.broken.add(id(element))
 
     if depth > MAX_DEPTH:
         err(f"the tree is nested deeper than {MAX_DEPTH} levels")
+        found.opaque = True
         return
     name, spec, problem = resolve_spec(element, registry)
     if problem:
@@ -114,9 +141,12 @@ def _check_element(element: Element, registry: NodeRegistry, device_roles: Mappi
         else:
             if count < spec.min_children or (spec.max_children is not None and count > spec.max_children):
                 err(f"{name} {_children_rule(spec)}, it has {count}")
-            _check_attributes(element, spec, device_roles, err)
+            if _check_attributes(element, spec, device_roles, err):
+                found.opaque = True
+    if len(errors) > count_before and (spec is None or element.tag == "SubTree"):
+        found.opaque = True   # not built (or its subtree not instantiated): what it writes is unknown
     for child in element.children:
-        _check_element(child, registry, device_roles, doc, errors, depth + 1)
+        _check_element(child, registry, device_roles, doc, found, depth + 1)
 
 
 def _children_rule(spec: NodeSpec) -> str:
@@ -165,13 +195,16 @@ def _check_script(attr: str, text: str, err: Callable[[str], None]) -> Any:
 
 
 def _check_attributes(element: Element, spec: NodeSpec, device_roles: Mapping[str, type | None] | None,
-                      err: Callable[[str], None]) -> None:
+                      err: Callable[[str], None]) -> bool:
+    """Check an element's attributes; true when a problem hides what it writes (see `DefinitionProblems`)."""
     ports = spec.ports
+    opaque = False
     for attr, value in element.attrib.items():
         if attr in ("name",) or (attr == "ID" and element.tag in EXPLICIT_TAGS):
             continue
         if attr in Conditions.ATTRIBUTES:
-            _check_script(attr, value, err)
+            if _check_script(attr, value, err) is None:
+                opaque = True
             continue
         if attr.startswith("_"):
             continue  # Groot2's own attributes (_uid, _fullpath, ...)
@@ -186,6 +219,7 @@ def _check_attributes(element: Element, spec: NodeSpec, device_roles: Mapping[st
                     port.type.parse(value)
                 except (ValueError, TypeError) as exc:
                     err(f"port '{attr}' ({port.type.name}): {exc}")
+                    opaque = opaque or port.type.name == "script"
             continue
         device = ports.device_by_name.get(attr)
         if device is not None:
@@ -193,12 +227,14 @@ def _check_attributes(element: Element, spec: NodeSpec, device_roles: Mapping[st
             continue
         known = [p.name for p in ports.ports] + [d.name for d in ports.devices]
         err(f"{spec.name} has no port '{attr}'" + (f" (ports: {', '.join(known)})" if known else " (it has no ports)"))
+        opaque = True   # perhaps a misspelt output port: the key it meant to write is not written
     for port in ports.ports:
         if port.required and port.name not in element.attrib:
             err(f"{spec.name}: missing required port '{port.name}' ({port.type.name}: {port.description})")
     for device in ports.devices:
         if device.name not in element.attrib and not device.optional:
             _check_device_role(spec, device.name, device.role, device.interface, device_roles, err)
+    return opaque
 
 
 def _check_device_role(spec: NodeSpec, port: str, role: str, interface: type,
@@ -231,8 +267,13 @@ def _is_protocol(cls: type) -> bool:
 # pass 2: instantiation
 # ---------------------------------------------------------------------------------------------------------
 class _Builder:
-    def __init__(self, doc: TreeDocument, registry: NodeRegistry, options: BuildOptions) -> None:
+    def __init__(self, doc: TreeDocument, registry: NodeRegistry, options: BuildOptions,
+                 broken: set[int] | None = None) -> None:
         self.doc = doc
+        # Elements pass 1 already reported: their problems are not reported twice, and pass 3 does not
+        # check what their nodes read.
+        self.broken: set[int] = broken if broken is not None else set()
+        self.broken_nodes: set[int] = set()
         self.registry = registry
         self.options = options
         self.ctx = options.context
@@ -243,7 +284,8 @@ class _Builder:
         self.ancestors: list[str] = []
 
     def err(self, element: Element, message: str) -> None:
-        self.errors.append(SourceError(element.source, element.line, message))
+        if id(element) not in self.broken:
+            self.errors.append(SourceError(element.source, element.line, message))
 
     def build(self, tree_id: str, root_scope: Blackboard) -> Node | None:
         self.scopes.append(root_scope)
@@ -286,6 +328,8 @@ class _Builder:
         node.scope = scope
         node.attributes = dict(element.attrib)
         self.nodes.append(node)
+        if id(element) in self.broken:
+            self.broken_nodes.add(id(node))
         self._conditions(node, element)
         if element.tag == "SubTree":
             child = self._instantiate_subtree(node, element, prefix, scope)
@@ -296,7 +340,8 @@ class _Builder:
         self._bind_devices(node, spec, element)
         for child_element in element.children:
             child = self._node(child_element, prefix, scope, depth + 1)
-            if child is not None:
+            full = spec.max_children is not None and len(node.children) >= spec.max_children
+            if child is not None and not full:  # a child too many was reported by pass 1; built, not attached
                 node.add_child(child)  # type: ignore[attr-defined]
         return node
 
@@ -450,7 +495,8 @@ def written_keys(node: Node) -> Iterable[str]:
             yield strip_pointer(raw) if is_blackboard_pointer(raw) else raw.strip()
 
 
-def check_data_flow(nodes: list[Node]) -> list[SourceError]:
+def check_data_flow(nodes: list[Node], skip_reads: set[int] | None = None) -> list[SourceError]:
+    """Inputs that read a key nothing writes; the nodes whose id() is in `skip_reads` are not checked."""
     errors: list[SourceError] = []
     written: set[tuple[int, str]] = set()
     for node in nodes:
@@ -462,6 +508,8 @@ def check_data_flow(nodes: list[Node]) -> list[SourceError]:
             owner, k = node.scope.resolve(key)
             written.add((id(owner), k))
     for node in nodes:
+        if skip_reads and id(node) in skip_reads:
+            continue
         for name, binding in node.inputs.items():
             if binding.is_literal or binding.port.direction != "in":
                 continue
@@ -477,13 +525,19 @@ def check_data_flow(nodes: list[Node]) -> list[SourceError]:
 
 # ---------------------------------------------------------------------------------------------------------
 def build_tree(doc: TreeDocument, registry: NodeRegistry, options: BuildOptions) -> Tree:
-    """Check and instantiate the main tree of `doc`; raise `SourceErrors` listing every problem."""
-    errors = check_definitions(doc, registry, options.device_roles)
-    if errors:
-        raise SourceErrors(errors)
+    """Check and instantiate the main tree of `doc`; raise `SourceErrors` listing every problem.
+
+    An element with a pass-1 error does not stop the later passes: they run over the rest of the tree,
+    skipping what depends on the broken element (its own pass-2 checks, the reads of its node, and the
+    whole of pass 3 when a broken element may write keys nobody can know), so one `cell validate`
+    lists a bad literal and an unwritten ``{key}`` together, without follow-on errors.
+    """
+    found = _check_definitions(doc, registry, options.device_roles)
+    errors = list(found.errors)
     tree_id = options.tree_id or doc.main_tree()
     if tree_id not in doc.trees:
-        raise SourceErrors([SourceError(doc.path, None, f"no <BehaviorTree ID=\"{tree_id}\"> in the file")])
+        errors.append(SourceError(doc.path, None, f"no <BehaviorTree ID=\"{tree_id}\"> in the file"))
+        raise SourceErrors(errors)
     enums = dict(registry.enums)
     enums.update(options.context.enums)
     options.context.enums = enums
@@ -495,16 +549,19 @@ def build_tree(doc: TreeDocument, registry: NodeRegistry, options: BuildOptions)
     assert root_scope.journal is not None
     for key, value in options.initial.items():
         root_scope.set(key, value)
-    builder = _Builder(doc, registry, options)
+    builder = _Builder(doc, registry, options, broken=found.broken)
     root = builder.build(tree_id, root_scope)
-    if builder.errors or root is None:
-        raise SourceErrors(builder.errors)
-    flow = check_data_flow(builder.nodes) if options.check_flow else []
-    if flow:
-        raise SourceErrors(flow)
+    errors.extend(builder.errors)
+    # Pass 3 needs the whole tree: after a pass-2 error (a part not instantiated) or a broken element
+    # that may write unknown keys, its "nothing writes {key}" would be a follow-on error.
+    if options.check_flow and root is not None and not builder.errors and not found.opaque:
+        errors.extend(check_data_flow(builder.nodes, skip_reads=builder.broken_nodes))
+    if errors or root is None:
+        raise SourceErrors(errors)
     root_scope.journal.clear()
     return Tree(root=root, nodes=builder.nodes, blackboard=root_scope, scopes=builder.scopes, document=doc,
                 tree_id=tree_id, context=options.context)
 
 
-__all__ = ["STR", "BuildOptions", "NodeError", "build_tree", "check_data_flow", "check_definitions"]
+__all__ = ["STR", "BuildOptions", "DefinitionProblems", "NodeError", "build_tree", "check_data_flow",
+           "check_definitions"]

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from py_trees.behaviour import Behaviour
 
 from cell.tree.ports import STR, DevicePort, Port
+from cell.tree.script_errors import ScriptError
 from cell.tree.status import FAILURE, IDLE, RUNNING, SKIPPED, SUCCESS, Status, TickResult
 from devices.base import Clock
 
@@ -195,10 +196,15 @@ class Node(Behaviour):
     # -- BT.CPP's tick protocol ----------------------------------------------------------------------
     def execute_tick(self) -> TickResult:
         cond = self.conditions
-        if cond is None:
-            result = self.tick_status()
-        else:
-            result = self._tick_with_conditions(cond)
+        try:
+            if cond is None:
+                result = self.tick_status()
+            else:
+                result = self._tick_with_conditions(cond)
+        except ScriptError as exc:
+            # A script that fails while running (a Script's code, a _skipIf, a condition) stops the tree
+            # with this node named, like any other node error; a child's failure arrives already wrapped.
+            raise NodeError(self, f"script error: {exc}") from exc
         if result is SKIPPED:
             # "Preserve the IDLE state if skipped": a control whose children were all skipped marked
             # itself RUNNING during the tick; BT.CPP leaves it so, we put it (and anything under it) back

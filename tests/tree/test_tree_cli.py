@@ -135,3 +135,72 @@ def test_bad_station_config_names_file_line_key(tmp_path: Path, bad: str, fragme
     proc = cell("run", str(tmp_path / "t.toml"))
     assert proc.returncode == 1
     assert fragment in proc.stderr
+
+
+def test_tick_error_names_node_file_and_line(tmp_path: Path) -> None:
+    tree = write(tmp_path, "throw.xml", '<root BTCPP_format="4" main_tree_to_execute="M">\n'
+                                        '<BehaviorTree ID="M">\n<Sequence>\n<SubTree ID="Inner" name="inner"/>\n'
+                                        '</Sequence>\n</BehaviorTree>\n<BehaviorTree ID="Inner">\n'
+                                        '<Script name="bad" code="a := \'text\' + 1"/>\n</BehaviorTree>\n</root>\n')
+    proc = cell("tick", str(tree), "--json")
+    assert proc.returncode == 1
+    message = json.loads(proc.stdout)["error"]
+    assert message == (f"tick 1: inner/bad (Script, {tree}:8): script error: Operation not permitted (column 12)")
+
+
+def test_tick_error_in_a_precondition_names_its_node(tmp_path: Path) -> None:
+    tree = write(tmp_path, "t.xml", '<root BTCPP_format="4">\n<BehaviorTree>\n<Sequence>\n'
+                                    '<AlwaysSuccess name="gate" _skipIf="\'x\' - 1 == 0"/>\n</Sequence>\n'
+                                    '</BehaviorTree>\n</root>\n')
+    proc = cell("tick", str(tree))
+    assert proc.returncode == 1
+    assert proc.stderr.startswith(f"error: tick 1: gate (AlwaysSuccess, {tree}:4): script error: ")
+
+
+STATION_TREE = ('<root BTCPP_format="4" main_tree_to_execute="Main">\n<BehaviorTree ID="Main">\n'
+                '<MoveHome/>\n</BehaviorTree>\n<BehaviorTree ID="Stop">\n<Sleep msec="{stop_ms}"/>\n'
+                '</BehaviorTree>\n</root>\n')
+STATION = ('[station]\nname = "s"\n\n[devices]\nrobot = { kind = "sim" }\n\n[blackboard]\nstop_ms = 5\n\n'
+           '[lifecycle]\nstopping = "Stop"\n')
+
+
+def test_validate_a_station_file(tmp_path: Path) -> None:
+    write(tmp_path, "s.xml", STATION_TREE)
+    toml = write(tmp_path, "s.toml", STATION)
+    proc = cell("validate", str(toml), str(tmp_path / "s.xml"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout == ""
+
+
+def test_validate_station_reports_config_errors_with_toml_line(tmp_path: Path) -> None:
+    write(tmp_path, "s.xml", STATION_TREE)
+    toml = write(tmp_path, "s.toml", STATION.replace('name = "s"', 'name = "s"\ntick_hz = "fast"'))
+    proc = cell("validate", str(toml))
+    assert proc.returncode == 1
+    assert proc.stdout.splitlines() == [f"{toml}:3: error: station.tick_hz: expected a number, got a string 'fast'"]
+
+
+@pytest.mark.parametrize("target", ["s.toml", "s.xml"])
+def test_validate_station_checks_lifecycle_names_and_the_tree_together(tmp_path: Path, target: str) -> None:
+    # The unknown lifecycle tree (TOML line 11), the device role the station lacks and the unwritten key
+    # (XML line 3) are all reported by one run, through the station file or its tree.
+    xml = write(tmp_path, "s.xml", STATION_TREE.replace("<MoveHome/>", '<Sequence><MoveHome robot="arm"/>'
+                                                                       '<Sleep msec="{stop_ms}"/></Sequence>'))
+    toml = write(tmp_path, "s.toml", STATION.replace('stopping = "Stop"', 'stopping = "NoSuchTree"')
+                 .replace("stop_ms = 5", "other = 1"))
+    proc = cell("validate", str(tmp_path / target))
+    assert proc.returncode == 1
+    lines = proc.stdout.splitlines()
+    assert len(lines) == 3, lines
+    assert lines[0].startswith(f"{xml}:3: error: MoveHome: device 'robot' names role 'arm', which the station")
+    assert lines[1].startswith(f"{xml}:3: error: Sleep port 'msec' reads {{stop_ms}}")
+    assert lines[2] == (f"{toml}:11: error: lifecycle.stopping: no <BehaviorTree ID=\"NoSuchTree\"> in {xml} "
+                        "(trees: Stop)")
+
+
+def test_validate_station_checks_the_lifecycle_tree_builds(tmp_path: Path) -> None:
+    write(tmp_path, "s.xml", STATION_TREE.replace('<Sleep msec="{stop_ms}"/>', '<SubTree ID="Stop"/>'))
+    toml = write(tmp_path, "s.toml", STATION)
+    proc = cell("validate", str(toml))
+    assert proc.returncode == 1
+    assert proc.stdout.splitlines() == [f"{tmp_path / 's.xml'}:6: error: SubTree recursion: Stop -> Stop"]

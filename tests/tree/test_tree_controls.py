@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 from treekit import Work, load, run, wrap
 
+from cell.errors import SourceErrors
 from cell.tree.node import NodeError
 
 
@@ -180,3 +181,39 @@ def test_a_skipped_control_is_idle_afterwards(tmp_path: Path) -> None:
                                       '</Sequence><AlwaysFailure/></SequenceWithMemory>'))
     assert run(tree, clock) == ["FAILURE"]
     assert all(node.status.name == "INVALID" for node in tree.nodes)
+
+
+@pytest.mark.parametrize("cases", [4, 5, 6])
+def test_switch_n_selects_each_case_then_default(tmp_path: Path, cases: int) -> None:
+    ports = " ".join(f'case_{i}="{i * 10}"' for i in range(1, cases + 1))
+    children = "".join(f'<Work name="c{i}"/>' for i in range(1, cases + 1)) + '<Work name="default"/>'
+    xml = wrap(f'<Switch{cases} variable="{{mode}}" {ports}>{children}</Switch{cases}>')
+    # BT.CPP compares as strings, then integers, then reals: "40.0" selects case "40".
+    choices = [(str(i * 10), f"c{i}") for i in range(1, cases + 1)]
+    choices += [(f"{cases * 10}.0", f"c{cases}"), (cases * 10, f"c{cases}"), ("other", "default"), ("", "default")]
+    for mode, chosen in choices:
+        tree, clock = load(tmp_path, xml, initial={"mode": mode})
+        assert run(tree, clock) == ["SUCCESS"], mode
+        assert Work.trace.of("start") == [chosen], mode
+
+
+@pytest.mark.parametrize("cases", [4, 5, 6])
+def test_switch_n_change_of_case_halts_the_running_child(tmp_path: Path, cases: int) -> None:
+    ports = " ".join(f'case_{i}="{i}"' for i in range(1, cases + 1))
+    children = "".join(f'<Work name="c{i}" ticks="5"/>' for i in range(1, cases + 1)) + '<Work name="d" ticks="5"/>'
+    tree, _clock = load(tmp_path, wrap(f'<Switch{cases} variable="{{mode}}" {ports}>{children}</Switch{cases}>'),
+                        initial={"mode": str(cases)})
+    assert tree.tick().name == "RUNNING"
+    tree.blackboard.set("mode", "none")
+    assert tree.tick().name == "RUNNING"
+    tree.blackboard.set("mode", "1")
+    assert tree.tick().name == "RUNNING"
+    assert Work.trace.events == [("start", f"c{cases}"), ("halt", f"c{cases}"), ("start", "d"), ("halt", "d"),
+                                 ("start", "c1")]
+
+
+@pytest.mark.parametrize("cases", [4, 5, 6])
+def test_switch_n_needs_cases_plus_default_children(tmp_path: Path, cases: int) -> None:
+    children = "<Work/>" * cases  # the default child is missing
+    with pytest.raises(SourceErrors, match=f"Switch{cases} needs exactly {cases + 1} children, it has {cases}"):
+        load(tmp_path, wrap(f'<Switch{cases} variable="x">{children}</Switch{cases}>'))

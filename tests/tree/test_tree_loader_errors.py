@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from treekit import load, registry
+from treekit import load, registry, wrap
 
 from cell.clock import SimClock
 from cell.errors import SourceErrors
@@ -132,3 +132,33 @@ def test_include_relative_and_cycle(tmp_path: Path) -> None:
     tree, _clock = load(tmp_path, '<root BTCPP_format="4" main_tree_to_execute="M"><include path="sub/lib.xml"/>'
                                  '<BehaviorTree ID="M"><SubTree ID="Lib"/></BehaviorTree></root>', name="t.xml")
     assert tree.tick().name == "SUCCESS"
+
+
+def test_later_passes_run_after_a_broken_element(tmp_path: Path) -> None:
+    # A bad literal (pass 1) and an unwritten {key} (pass 3) on other lines are reported together,
+    # and the broken element's problem is not reported a second time by pass 2.
+    xml = ('<root BTCPP_format="4">\n<BehaviorTree ID="M">\n<Sequence>\n<Work ticks="many"/>\n'
+           '<Work ticks="{never}"/>\n<Inverter><Work/><Work/></Inverter>\n</Sequence>\n</BehaviorTree>\n</root>')
+    lines = errors_of(tmp_path, xml)
+    assert [line.split(": error: ")[0].rsplit(":", 1)[1] for line in lines] == ["4", "6", "5"]
+    assert "port 'ticks' (int): expected an integer" in lines[0]
+    assert "Inverter needs exactly 1 child, it has 2" in lines[1]
+    assert "reads {never}, which no port or script writes" in lines[2]
+
+
+def test_a_broken_node_reads_are_not_checked(tmp_path: Path) -> None:
+    # The node with the bad literal also reads an unwritten key: only its own error is reported.
+    lines = errors_of(tmp_path, wrap('<Work ticks="many" result="{never}"/>'))
+    assert "expected an integer" in one(lines)
+
+
+@pytest.mark.parametrize("hiding", [
+    '<Nope out="{k}"/>',                          # unknown node: what it writes is unknown
+    '<Work cuont="{k}"/>',                        # misspelt output port
+    '<Script code="k := "/>',                     # a script that does not compile
+    '<AlwaysSuccess _onSuccess="k := "/>',         # a condition script that does not compile
+    '<SubTree ID="Missing"/>',                    # a subtree not instantiated
+])
+def test_no_follow_on_unwritten_key_after_an_element_that_hides_writes(tmp_path: Path, hiding: str) -> None:
+    lines = errors_of(tmp_path, wrap(f'<Sequence>{hiding}<Work ticks="{{k}}"/></Sequence>'))
+    assert "reads {k}" not in one(lines)

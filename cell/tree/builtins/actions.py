@@ -45,7 +45,13 @@ class ScriptCondition(Condition):
 
 
 class SetBlackboard(Action):
-    """Write `value` (a literal, or a copy of `{other_key}`) into the entry named by `output_key`."""
+    """Write `value` (a literal, or a copy of `{other_key}`) into the entry named by `output_key`.
+
+    As BT.CPP 4.x's ``SetBlackboardNode``: a literal is written as text, and converted when the entry
+    has a type from another port (an error if it does not convert); a copy keeps the source's value and
+    type; a source the tree names but that holds no value yet gives FAILURE, and one removed by
+    ``UnsetBlackboard`` (no entry at all) is an error.
+    """
 
     PORTS = (
         InputPort("value", ANY, description="value to write: text, or {key} to copy another entry"),
@@ -60,15 +66,23 @@ class SetBlackboard(Action):
         if raw is not None and is_blackboard_pointer(raw):
             source = strip_pointer(raw)
             if not scope.contains(source):
-                raise NodeError(self, f"value: blackboard entry '{source}' has no value")
-            scope.set(key, scope.get(source))
+                owner, k = scope.resolve(source)
+                if k in owner.types:
+                    return FAILURE  # BT.CPP: the entry exists (every {key} a port names does) but is empty
+                raise NodeError(self, f"value: no blackboard entry '{source}' (removed by UnsetBlackboard?)")
+            value = scope.get(source)
         else:
-            scope.set(key, self.get_input("value"))
+            value = self.get_input("value")
+        try:
+            scope.set(key, value)
+        except (ValueError, TypeError) as exc:
+            raise NodeError(self, f"output_key '{key}': cannot write {value!r} into an entry of another "
+                                  f"type: {exc}") from None
         return SUCCESS
 
 
 class UnsetBlackboard(Action):
-    """Remove the entry named by `key`."""
+    """Remove the entry named by `key` (value and type, as BT.CPP's ``Blackboard::unset``); SUCCESS."""
 
     PORTS = (InputPort("key", STR, description="name of the entry to remove"),)
 

@@ -1,0 +1,100 @@
+"""Imports flow one way between the layers (see the working agreement's "Layers").
+
+- ``devices/`` imports nothing from ``cell`` or ``skills``;
+- the core ``cell/`` never imports ``skills``. The applications in ``cell/cli/`` are the one exception
+  the code has today (``cell calibrate``, ``cell laser``, ``cell vision`` run skills' algorithms); skills
+  reach the core only through the ``cell.skills`` / ``cell.services`` entry points, which name them in
+  pyproject.toml and are loaded by name, not imported;
+- ``skills/`` never imports the applications ``cell.cli`` or the daemon ``cell.daemon``.
+
+Every import counts: at module level, inside functions, under ``TYPE_CHECKING``, relative ones, and a
+string given to ``importlib.import_module`` / ``importlib.util.find_spec`` / ``__import__``.
+"""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+DYNAMIC_IMPORTS = {"import_module", "find_spec", "__import__"}
+
+
+def module_name(path: Path, root: Path = ROOT) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imported_modules(path: Path, root: Path = ROOT) -> Iterator[tuple[int, str]]:
+    """(line, absolute module name) of every import in a source file under `root`."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    package = module_name(path, root).split(".")
+    if path.name != "__init__.py":
+        package = package[:-1]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield node.lineno, alias.name
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - (node.level - 1)]
+                target = ".".join([*base, node.module] if node.module else base)
+            else:
+                target = node.module or ""
+            yield node.lineno, target
+            for alias in node.names:  # `from cell import cli` imports cell.cli
+                yield node.lineno, f"{target}.{alias.name}"
+        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant) \
+                and isinstance(node.args[0].value, str):
+            func = node.func
+            name = func.attr if isinstance(func, ast.Attribute) else func.id if isinstance(func, ast.Name) else ""
+            if name in DYNAMIC_IMPORTS:
+                yield node.lineno, node.args[0].value
+
+
+def within(module: str, package: str) -> bool:
+    return module == package or module.startswith(package + ".")
+
+
+def violations(folder: str, forbidden: tuple[str, ...], *, exempt: tuple[str, ...] = ()) -> list[str]:
+    found = []
+    for path in sorted((ROOT / folder).rglob("*.py")):
+        name = module_name(path)
+        if any(within(name, e) for e in exempt):
+            continue
+        for line, target in imported_modules(path):
+            if any(within(target, f) for f in forbidden):
+                found.append(f"{path.relative_to(ROOT)}:{line}: imports {target}")
+    return sorted(set(found))
+
+
+def test_devices_import_nothing_from_cell_or_skills() -> None:
+    assert violations("devices", ("cell", "skills")) == []
+
+
+def test_the_core_never_imports_skills() -> None:
+    assert violations("cell", ("skills",), exempt=("cell.cli",)) == []
+
+
+def test_skills_never_import_the_cli_or_the_daemon() -> None:
+    assert violations("skills", ("cell.cli", "cell.daemon")) == []
+
+
+@pytest.mark.parametrize("source,expected", [
+    ("import skills.vision\n", ["skills.vision"]),
+    ("def f():\n    from skills.io import DigitalOut\n", ["skills.io", "skills.io.DigitalOut"]),
+    ("from cell import daemon\n", ["cell", "cell.daemon"]),
+    ("import importlib\nimportlib.import_module('skills.zone')\n", ["importlib", "skills.zone"]),
+    ("from ..cli import main\n", ["skills.cli", "skills.cli.main"]),  # relative to skills/pkg/mod.py
+])
+def test_every_kind_of_import_is_seen(tmp_path: Path, source: str, expected: list[str]) -> None:
+    path = tmp_path / "skills" / "pkg" / "mod.py"
+    path.parent.mkdir(parents=True)
+    path.write_text(source, encoding="utf-8")
+    assert [target for _line, target in imported_modules(path, tmp_path)] == expected
