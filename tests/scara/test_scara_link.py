@@ -122,6 +122,29 @@ def test_a_silent_controller_fails_the_move_and_the_arm_stops(link: Link) -> Non
     assert abs(link.controller.sim_joints()[0] - FAR[0]) > 0.05
 
 
+def test_a_slow_line_within_the_reply_timeout_still_moves_exactly() -> None:
+    slow = open_link(reply_timeout_s=1.0, watchdog_s=2.0)
+    try:
+        slow.modem.delay_s.update({"a>b": 0.1, "b>a": 0.1})   # 200 ms round trip, the adapter waits 1 s
+        status = wait_done(slow.robot.move_joints(FAR, 1.0, 4.0), 10.0)
+        assert status.success, status.error
+        assert slow.robot.fault() is None
+        assert slow.controller.sim_joints() == pytest.approx(FAR, abs=1e-3)     # a motor count or two
+    finally:
+        close_link(slow)
+
+
+def test_a_line_slower_than_the_reply_timeout_is_a_timeout_and_the_arm_stops(link: Link) -> None:
+    status = link.robot.move_joints(FAR, 1.0, 4.0)
+    assert wait_for(lambda: link.controller.sim_moving())
+    link.modem.delay_s.update({"a>b": 0.25, "b>a": 0.25})   # 500 ms round trip against a 300 ms wait
+    fault = _fault_after(link, "timeout")
+    assert status.done and status.error is not None and status.error.code == "timeout", fault
+    # Late or not, the controller stops: the adapter's STOP or the controller's own watchdog.
+    assert wait_for(lambda: not link.controller.sim_moving(), 5.0)
+    assert abs(link.controller.sim_joints()[0] - FAR[0]) > 0.05
+
+
 def test_a_host_gone_quiet_is_stopped_by_the_controller_watchdog(link: Link) -> None:
     status = link.robot.move_joints(FAR, 1.0, 4.0)
     assert wait_for(lambda: link.controller.sim_moving())
