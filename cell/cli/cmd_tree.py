@@ -84,7 +84,7 @@ def validation_problems(path: Path, registry: NodeRegistry) -> list[str]:
 
     try:
         if path.suffix == ".toml":
-            return station_problems(load_station_config(path), registry)
+            return toml_problems(path, registry)
         station = path.with_suffix(".toml")
         if station.is_file():
             config = load_station_config(station)
@@ -94,6 +94,32 @@ def validation_problems(path: Path, registry: NodeRegistry) -> list[str]:
     except (SourceErrors, SourceError, CellError, ConfigError, ConfigErrors) as exc:
         return error_lines(exc)
     return []
+
+
+def toml_problems(path: Path, registry: NodeRegistry) -> list[str]:
+    """A station file; a line file (the line, then each of its stations); or a catalog a station names."""
+    from cell.station.config import load_station_config
+    from cell.station.line import load_line_config
+    from devices.params import TomlSource
+
+    tables = set(TomlSource(path).data)
+    if "line" in tables:
+        line = load_line_config(path)
+        return list(dict.fromkeys(p for config in line.stations.values() for p in station_problems(config, registry)))
+    if not tables & {"station", "devices"}:
+        if "parts" in tables:
+            from devices.parts import Catalog
+
+            Catalog.load(path)            # a part catalog (trees/qc_parts.toml): its own errors, with lines
+            return []
+        if "objects" in tables:
+            from skills.vision.shape_class import Catalog as ObjectCatalog
+
+            ObjectCatalog.load(path)      # the sorting line's object classes (trees/sorting_objects.toml)
+            return []
+        raise SourceError(str(path), None, "not a station file (no [station] or [devices] table), a line file "
+                                           "([line]) or a catalog ([parts] / [objects])")
+    return station_problems(load_station_config(path), registry)
 
 
 def station_problems(config: StationConfig, registry: NodeRegistry) -> list[str]:

@@ -204,3 +204,27 @@ def test_validate_station_checks_the_lifecycle_tree_builds(tmp_path: Path) -> No
     proc = cell("validate", str(toml))
     assert proc.returncode == 1
     assert proc.stdout.splitlines() == [f"{tmp_path / 's.xml'}:6: error: SubTree recursion: Stop -> Stop"]
+
+
+def test_validate_the_shipped_line_and_catalog_files() -> None:
+    from cell.station.config import shipped_trees_dir
+
+    trees = shipped_trees_dir()
+    files = [trees / name for name in ("line.toml", "qc_parts.toml", "sorting_objects.toml", "qc_station.toml")]
+    proc = cell("validate", *map(str, files))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_validate_a_line_checks_its_stations_and_a_catalog_its_entries(tmp_path: Path) -> None:
+    from cell.station.config import shipped_trees_dir
+
+    text = (shipped_trees_dir() / "qc_parts.toml").read_text(encoding="utf-8")
+    bad = write(tmp_path, "parts.toml", text.replace("[parts.bracket]", "[parts.bracket]\nwidth_mmm = 3", 1))
+    proc = cell("validate", str(bad))
+    assert proc.returncode == 1 and proc.stdout.startswith(f"{bad}:"), proc.stdout + proc.stderr
+    assert "width_mmm" in proc.stdout
+    other = write(tmp_path, "other.toml", "[foo]\nx = 1\n")
+    proc = cell("validate", str(other))
+    assert proc.returncode == 1
+    assert proc.stdout.strip() == f"{other}: error: not a station file (no [station] or [devices] table), a line " \
+                                  "file ([line]) or a catalog ([parts] / [objects])"
