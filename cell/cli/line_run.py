@@ -92,7 +92,9 @@ def run_line(args: argparse.Namespace, path: Path) -> int:
         for name, value in own.items():
             counts[name] += value
         per = summary["stations"][key]
-        per.update({"station": station.config.name, "result": ended.get(key, "RUNNING"), **own,
+        # A station in a line cycles until the line stops it: "done" when the line's job is, as `cell run` says.
+        still = "done" if result == "SUCCESS" else "RUNNING"
+        per.update({"station": station.config.name, "result": ended.get(key, still), **own,
                     "alarms": [str(a) for a in station.alarms.active()]})
         records[key].close()
     summary.update(counts)

@@ -34,6 +34,7 @@ def test_line_run_json(data_dir: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert summary["handoffs"]["unloaded"] == 3 and summary["handoffs"]["to_amr"] == summary["accepted"]
     assert set(summary["stations"]) == {"ur5", "scara", "amr"}
     assert summary["stations"]["ur5"]["station"] == "qc_line"
+    assert {s["result"] for s in summary["stations"].values()} == {"done"}   # the line's job, not a tree, ended
     assert summary["stations"]["ur5"]["zone_visits"] == {"pick": 3}
     assert summary["stations"]["scara"]["zone_visits"] == {"pick": 3}
     inside = summary["zone_inside_ticks"]
