@@ -278,19 +278,24 @@ class PartRecords:
             self._db.close()
 
 
-def read_all_parts(path: str | Path) -> list[PartRecord]:
-    """Every record in a database file (all stations), for `cell parts`; read-only."""
+def _read_only(path: str | Path, query: str) -> list[tuple[Any, ...]]:
+    """The rows of `query` on a database file opened read-only (a running station may be writing it)."""
     p = Path(path)
     if not p.is_file():
         raise CellError(f"no part database at {p}")
     try:
         db = sqlite3.connect(f"file:{p}?mode=ro", uri=True, timeout=5.0)
         try:
-            rows = db.execute(f"SELECT {', '.join(PART_COLUMNS)} FROM parts ORDER BY started_wall, id").fetchall()
+            return db.execute(query).fetchall()
         finally:
             db.close()
     except sqlite3.Error as exc:
         raise CellError(f"{p}: not a part database ({exc})") from None
+
+
+def read_all_parts(path: str | Path) -> list[PartRecord]:
+    """Every record in a database file (all stations), for `cell parts`; read-only."""
+    rows = _read_only(path, f"SELECT {', '.join(PART_COLUMNS)} FROM parts ORDER BY started_wall, id")
     return [PartRecords._record(row) for row in rows]
 
 
@@ -300,17 +305,7 @@ STEP_COLUMNS = ("part_id", "step", "location", "wall", "station_time", "data")
 def read_all_steps(path: str | Path) -> list[dict[str, Any]]:
     """Every part's steps with their timestamps (wall clock and station time), in the order they
     happened, for `cell parts --steps`; read-only."""
-    p = Path(path)
-    if not p.is_file():
-        raise CellError(f"no part database at {p}")
-    try:
-        db = sqlite3.connect(f"file:{p}?mode=ro", uri=True, timeout=5.0)
-        try:
-            rows = db.execute(f"SELECT {', '.join(STEP_COLUMNS)} FROM steps ORDER BY rowid").fetchall()
-        finally:
-            db.close()
-    except sqlite3.Error as exc:
-        raise CellError(f"{p}: not a part database ({exc})") from None
+    rows = _read_only(path, f"SELECT {', '.join(STEP_COLUMNS)} FROM steps ORDER BY rowid")
     return [{**dict(zip(STEP_COLUMNS, row)), "data": json.loads(row[5]) if row[5] else None} for row in rows]
 
 
