@@ -73,6 +73,12 @@ def build_device(spec: DeviceSpec, clock: Clock, station_dir: Path, *, world: Wo
         if world is not None or spec.kind == SIM_KIND:
             if world is None:
                 raise spec.params.error(None, "kind = \"sim\" needs the station's [sim] world (run with --sim)")
+            if spec.kind != SIM_KIND:
+                # A misspelt kind is that, also under --sim: the file must run on real devices too.
+                try:
+                    device_factory(spec.kind)
+                except LookupError as exc:
+                    raise spec.params.error("kind", str(exc)) from None
             device = world.device(ctx)
         else:
             try:
