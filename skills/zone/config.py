@@ -195,7 +195,12 @@ def check_zone_against_line(spec: ZoneSpec, station: str, line: Any) -> None:
     sig = spec.signals
     out = line.wire_from(station, sig.request_out)
     if out is None:
-        raise spec.error("request_out", f"{sig.request_out} is not wired to another station in {line.path}")
+        # Name the wires this station does drive: a misspelt output in [line.wires] shows up next to it.
+        driven = [w for w in line.wires if w.source == station]
+        hint = ("; its wires there: " + ", ".join(f"{w.output} -> {w.dest}.{w.input}"
+                                                  + (f" (line {w.line})" if w.line else "") for w in driven)
+                if driven else "")
+        raise spec.error("request_out", f"{sig.request_out} is not wired to another station in {line.path}{hint}")
     peer_station = out.dest
     peer_zones = read_zones(line.station_table(peer_station, "zones"), tick_s=line.tick_s)
     peer = next((z for z in peer_zones.values() if z.signals.peer_request_in == out.input), None)

@@ -152,6 +152,14 @@ def test_an_unwired_request_is_refused(tmp_path: Path) -> None:
         LineHarness(load_line_config(path))
 
 
+def test_a_misspelt_request_wire_is_shown_next_to_the_unwired_output(tmp_path: Path) -> None:
+    path = _line_file(tmp_path, '"scara.in2" = { from = "ur5.digital_out0"', '"scara.in2" = { from = "ur5.digital_out9"')
+    with pytest.raises(ConfigError) as err:
+        LineHarness(load_line_config(path))
+    assert "digital_out0 is not wired to another station" in str(err.value)
+    assert "digital_out9 -> scara.in2 (line 16)" in str(err.value), str(err.value)
+
+
 @pytest.mark.parametrize("old, new, line, message", [
     ('"amr.in0" = { from = "ur5.digital_out1"', '"amr.in0" = { from = "ur5.digital_out9"', 23,
      "line.wires.amr.in0: ur5: 'digital_out9' is not an output"),
