@@ -194,6 +194,7 @@ class PcbWorld(World):
         self._pose_source: Callable[[], Pose] | None = None
         self.robot: SimulatedScara | None = None    # built by `device` for a SCARA role (station runs)
         self.lasers_on = True
+        self._dead_lasers = 0                # sim_laser_fault: how many of the two diodes give no light
         self.exposure = 1.0                  # relative exposure of the camera (1: the diffuse light's white)
         self.hot_air_on = False
         self.hot_air_setpoint_c = cfg.hot_air.setpoint_c
@@ -268,7 +269,8 @@ class PcbWorld(World):
                                   borderMode=cv2.BORDER_CONSTANT, borderValue=table)
         img = cv2.multiply(img, self._gain_u8, scale=self.exposure / 255.0)
         if self.lasers_on:
-            for spot in laser_spots(cfg.camera, cfg.lasers, self.laser_rays, pose, cfg.board_z_mm):
+            spots = laser_spots(cfg.camera, cfg.lasers, self.laser_rays, pose, cfg.board_z_mm)
+            for spot in spots[self._dead_lasers:]:
                 if spot is not None:
                     self._draw_spot(img, spot, m, level)
         if self._noise:
@@ -348,6 +350,23 @@ class PcbWorld(World):
         ox, oy = self.config.board_origin_mm
         a = math.radians(self.config.board_yaw_deg)
         return (ox + math.cos(a) * c.x_mm - math.sin(a) * c.y_mm, oy + math.sin(a) * c.x_mm + math.cos(a) * c.y_mm)
+
+    # -- faults a scenario injects ---------------------------------------------------------------
+    def sim_laser_fault(self, dead: int = 2) -> None:
+        """`dead` of the two laser diodes give no light (2: no spot at all, 1: one spot); 0 repairs them."""
+        if dead not in (0, 1, 2):
+            raise ValueError(f"dead lasers: 0, 1 or 2, got {dead!r}")
+        self._dead_lasers = int(dead)
+
+    def sim_bump_board(self, dx_mm: float, dy_mm: float) -> None:
+        """Someone knocks the board in its fixture: it and every part on it move by (dx, dy) mm in the
+        robot frame (a part on the nozzle stays there). What the camera was tracking jumps away."""
+        bx, by, ba = self.board_pose
+        self.board_pose = (bx + float(dx_mm), by + float(dy_mm), ba)
+        for comp in self.components.values():
+            if comp.ref != self._carried:
+                comp.x_mm += float(dx_mm)
+                comp.y_mm += float(dy_mm)
 
     # -- hot air and vacuum -----------------------------------------------------------------------
     def set_lasers(self, on: bool) -> None:

@@ -29,7 +29,8 @@ def without_wall_time(records: list[dict[str, object]]) -> list[dict[str, object
 
 # scara/normal_cycle: its vision skills once logged their wall-clock compute time ("(83.6 ms)").
 @pytest.mark.parametrize("name", ["starter/kill_restart_mid_carry", "starter/protective_stop_mid_move",
-                                  "scara/normal_cycle", "scara/servo_fault_mid_move", "sorting/stuck_conveyor"])
+                                  "scara/normal_cycle", "scara/servo_fault_mid_move", "sorting/stuck_conveyor",
+                                  "pcb/board_knocked_during_alignment"])
 def test_the_same_scenario_gives_the_same_log_and_result_twice(name: str) -> None:
     path = LIBRARY / f"{name}.scenario.toml"
     first, second = run(path), run(path)
