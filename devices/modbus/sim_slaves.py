@@ -85,6 +85,7 @@ class SimSlaveArm:
         self._t1 = self._t0
         self._type = ""
         self._proximity = False
+        self._refusals: tuple[int, ExcCodes] = (0, ExcCodes.DEVICE_FAILURE)   # sim_refuse_commands
         self._commands: list[ReceivedCommand] = []
 
     # -- what the controller knows ----------------------------------------------------------------
@@ -119,11 +120,34 @@ class SimSlaveArm:
         with self._lock:
             self._proximity = bool(present)
 
+    def sim_refuse_commands(self, count: int = 1, code: int = int(ExcCodes.DEVICE_FAILURE)) -> None:
+        """Answer the next `count` writes (angles or type) with Modbus exception `code` (4: slave device
+        failure, 6: busy, ...), as a controller whose drive reports a fault would; 0 stops refusing."""
+        if count < 0:
+            raise ValueError(f"count must be >= 0, got {count!r}")
+        try:
+            exc = ExcCodes(int(code))
+        except ValueError:
+            raise ValueError(f"{code!r} is not a Modbus exception code") from None
+        with self._lock:
+            self._refusals = (int(count), exc)
+
+    def _refused(self) -> ExcCodes | None:
+        with self._lock:
+            count, exc = self._refusals
+            if count <= 0:
+                return None
+            self._refusals = (count - 1, exc)
+            return exc
+
     def step(self, now: float) -> None:
         """Nothing to integrate: motion is a function of the clock, computed when read."""
 
     # -- commands from the bus (server thread) ----------------------------------------------------
     def command_angles(self, degrees: Sequence[float]) -> ExcCodes | None:
+        refused = self._refused()
+        if refused is not None:
+            return refused
         now = self.clock.now()
         for (lo, hi), deg in zip(self.joint_limits_deg, degrees, strict=True):
             if not lo <= deg <= hi:
@@ -140,6 +164,9 @@ class SimSlaveArm:
         return None
 
     def command_type(self, code: str) -> ExcCodes | None:
+        refused = self._refused()
+        if refused is not None:
+            return refused
         with self._lock:
             self._type = code
             self._commands.append(ReceivedCommand(self.clock.now(), "type", type_code=code))

@@ -397,6 +397,13 @@ class SortingLineWorld(World):
         assert self.frame_faults is not None
         self.frame_faults.corrupt_next(unit, function, count)
 
+    def sim_refuse_writes(self, unit: int, count: int = 1, code: int = 4) -> None:
+        """Slave `unit` answers its next `count` writes with Modbus exception `code` (4: device failure)."""
+        line = self._need_line()
+        if unit not in line.arms:
+            raise KeyError(f"no slave unit {unit} (units: {', '.join(map(str, line.arms))})")
+        line.arms[unit].sim_refuse_commands(count, code)
+
     def sim_stick_conveyor(self, number: int, stuck: bool = True) -> None:
         """Conveyor `number`'s motor jams (or runs again)."""
         if number not in self.belts:
