@@ -8,7 +8,7 @@ import math
 import pytest
 
 from cell.clock import SimClock
-from devices.base import Steppable
+from devices.base import OpStatus, Steppable
 from devices.geometry import Pose
 from devices.interfaces import DigitalIO, Robot
 from devices.sim.ur5 import SimUR5
@@ -105,13 +105,19 @@ def test_unlocking_a_protective_stop_lets_the_arm_move_again() -> None:
     assert status.success
 
 
-def test_a_stop_brakes_at_the_given_deceleration() -> None:
+def _cruising() -> tuple[SimClock, SimUR5, OpStatus[None]]:
+    """A 2 rad move of joint 0 at 1 rad/s and 2 rad/s^2, at cruise speed (1 s in, 0.5 s after reaching it)."""
     clock, robot = make()
     target = list(HOME)
     target[0] += 2.0
     status = robot.move_joints(target, 1.0, 2.0)
-    while clock.now() < 1.0:                      # at cruise speed 1 rad/s after 0.5 s
+    while clock.now() < 1.0:
         robot.step(clock.advance())
+    return clock, robot, status
+
+
+def test_a_stop_brakes_at_the_given_deceleration() -> None:
+    clock, robot, status = _cruising()
     at_stop = robot.joint_positions()[0]
     robot.stop(decel=4.0)                         # 1 rad/s at 4 rad/s^2: 0.25 s and 0.125 rad
     run_until_done(clock, robot, status)
@@ -159,12 +165,7 @@ def test_home_outside_the_limits_is_refused() -> None:
 
 # -- a lost link (the shared behaviour is in tests/contract/link_contract.py) ------------------------
 def test_a_lost_link_brakes_the_arm_at_the_move_acceleration() -> None:
-    clock, robot = make()
-    target = list(HOME)
-    target[0] += 2.0
-    status = robot.move_joints(target, 1.0, 2.0)
-    while clock.now() < 1.0:                      # at cruise speed 1 rad/s after 0.5 s
-        robot.step(clock.advance())
+    clock, robot, status = _cruising()
     at_loss = robot.joint_positions()[0]
     robot.sim_link_lost("cable pulled")
     assert status.done and status.error is not None and status.error.code == "link_lost"
