@@ -42,8 +42,7 @@ def cmd_parts(args: argparse.Namespace) -> int:
         for step in read_all_steps(path):
             steps.setdefault(str(step["part_id"]), []).append(step)
     if args.csv and args.steps:
-        wanted = {r.id for r in records}
-        sys.stdout.write(steps_csv([s for r in records if r.id in wanted for s in steps.get(r.id, [])]))
+        sys.stdout.write(steps_csv([s for r in records for s in steps.get(r.id, [])]))
     elif args.csv:
         sys.stdout.write(to_csv(records))
     elif args.json:
