@@ -209,14 +209,10 @@ class TellSlave(_SlaveSkill):
             current = self.current = self.steps.pop(0)()
 
 
-class WaitSlaveDone(_SlaveSkill):
-    """RUNNING while the slave arm moves (its status register, polled by the bus); SUCCESS when it is at
-    rest; FAILURE if it still moves after `timeout_ms`, or with an alarm if the unit is in fault."""
+class _SlaveWatch(_SlaveSkill):
+    """A skill that only watches one slave until `watch` says it is done or its deadline passes; an unknown
+    unit fails and a standing fault of the unit is its alarm, before `watch` is asked."""
 
-    PORTS = (
-        InputPort("slave", STR, description="the slave's unit name on the bus"),
-        InputPort("timeout_ms", INT, 10000, "time allowed for the move"),
-    )
     ASYNC = False   # starts nothing: it watches
 
     def initialise(self) -> None:
@@ -231,6 +227,22 @@ class WaitSlaveDone(_SlaveSkill):
         fault = arm.fault()
         if fault is not None:
             return self.unit_fault(fault)
+        return self.watch(arm)
+
+    def watch(self, arm: SlaveArm) -> Status:
+        raise NotImplementedError
+
+
+class WaitSlaveDone(_SlaveWatch):
+    """RUNNING while the slave arm moves (its status register, polled by the bus); SUCCESS when it is at
+    rest; FAILURE if it still moves after `timeout_ms`, or with an alarm if the unit is in fault."""
+
+    PORTS = (
+        InputPort("slave", STR, description="the slave's unit name on the bus"),
+        InputPort("timeout_ms", INT, 10000, "time allowed for the move"),
+    )
+
+    def watch(self, arm: SlaveArm) -> Status:
         if arm.status().done:
             return SUCCESS
         if self.timed_out():
@@ -238,7 +250,7 @@ class WaitSlaveDone(_SlaveSkill):
         return RUNNING
 
 
-class WaitSlaveObject(_SlaveSkill):
+class WaitSlaveObject(_SlaveWatch):
     """RUNNING until the proximity sensor of the slave's conveyor reads `level` (true: an object has arrived;
     false: it has been taken away); FAILURE after `timeout_ms` with the likely cause, or with an alarm
     if the unit is in fault."""
@@ -248,20 +260,8 @@ class WaitSlaveObject(_SlaveSkill):
         InputPort("level", BOOL, True, "the sensor value to wait for"),
         InputPort("timeout_ms", INT, 30000, "time allowed (e.g. the belt's run plus a margin)"),
     )
-    ASYNC = False
 
-    def initialise(self) -> None:
-        super().initialise()
-        self.problem = None
-        self.start_deadline()
-
-    def update(self) -> Status:
-        arm = self.slave_arm()
-        if self.problem is not None or arm is None:
-            return self.fail(self.problem or "no such slave")
-        fault = arm.fault()
-        if fault is not None:
-            return self.unit_fault(fault)
+    def watch(self, arm: SlaveArm) -> Status:
         level = self.get_input("level")
         if arm.proximity() == level:
             return SUCCESS
