@@ -2,7 +2,7 @@
 
     python bench/calibration.py [--json] [--sets N] [--views N] [--seed N] [--quick]
 
-What is simulated (``devices/sim/boards.py``): a 1288 x 964 camera (the SCARA study's Chameleon3,
+What is simulated (``worlds/imaging/calibration_boards.py``): a 1288 x 964 camera (the SCARA study's Chameleon3,
 seed 001) with f = 1400 px, an off-centre principal point and a machine-vision lens (k1 = -0.12,
 k2 = 0.08, p1 = 6e-4, p2 = -9e-4, k3 = 0); a 9 x 6 board of 21.7 mm squares (seed 001's square size)
 at 300-550 mm, tilted up to 40 degrees; exact area-coverage rendering, a Gaussian PSF of 1.5 px and
@@ -23,7 +23,7 @@ Sections:
   (px), distortion field (the lens displacement over the whole image, px: see
   `CameraTruth.distortion_field_error_px`), pixel-to-ray map (px), corner position (px).
 - ``rendered_clean_independent_model``: as ``rendered_clean``, on views formed by the second image
-  model (``devices/sim/camera_model/checkerboard_image.py``: squares projected forward through the
+  model (``worlds/imaging/camera_model/checkerboard_image.py``: squares projected forward through the
   lens and covered by scanlines, defocus, cos^4 vignetting, Poisson noise), issue 19.
 - ``wide_lens``: one set with a strong lens (k1 = -0.33, k3 = -0.03) whose k3 matters only where the
   board never was (the image corners): the views cannot decide, the model choice drops k3 and says
@@ -50,7 +50,7 @@ import numpy as np
 
 from algo.calibration.board import BoardDetection, BoardSearch, Checkerboard, find_board
 from algo.calibration.intrinsics import CalibrationOptions, calibrate_camera, calibrate_corners
-from devices.sim.boards import (
+from worlds.imaging.calibration_boards import (
     BoardRenderer,
     BoardTruth,
     CameraTruth,
@@ -59,7 +59,7 @@ from devices.sim.boards import (
     calibration_set,
     point_set,
 )
-from devices.sim.camera_model import checkerboard_image
+from worlds.imaging.camera_model import checkerboard_image
 
 ISSUE = {
     "plain_opencv_focal_error_pct": 0.04,
@@ -244,7 +244,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         good = [v for v in frames if v.has_board and not v.meta.get("moving")]
         clean.append(run_set(cam, good))
         commissioning.append(run_set(cam, frames))
-    # The same sets' kind of views on the second image model (devices/sim/camera_model, issue 19).
+    # The same sets' kind of views on the second image model (worlds/imaging/camera_model, issue 19).
     independent = [run_set(cam, checkerboard_image.calibration_views(cam, BOARD, views,
                                                                      np.random.default_rng(args.seed + 300 + s),
                                                                      distance_mm=DISTANCE_MM))

@@ -3,7 +3,7 @@
     python bench/pcb_accuracy.py --json          # default run, about 1-2 minutes on one core
     python bench/pcb_accuracy.py --quick --json  # smoke run
 
-Over the simulated PCB world (`devices.sim.pcb`), on one core (`cv2.setNumThreads(1)`):
+Over the simulated PCB world (`worlds.pcb.world`), on one core (`cv2.setNumThreads(1)`):
 
 - **X/Y by visual servoing** at the paper's fixed depths 230, 280 and 350 mm (its Table 4): the
   station moves the camera above a component's nominal position (the board lies several mm off),
@@ -15,7 +15,7 @@ Over the simulated PCB world (`devices.sim.pcb`), on one core (`cv2.setNumThread
   a plain panel: with a spot fully on solder mask, on a pad (exposed copper), on silkscreen, and
   anywhere on the board (spots straddling edges, on parts), for our physical model (each spot
   affine in 1/Z) and for the paper's straight line fitted to the same calibration images.
-- **Depth on the second image model** (`devices.sim.camera_model`, issue 19): its own board,
+- **Depth on the second image model** (`worlds.imaging.camera_model`, issue 19): its own board,
   lasers that are not mirror images, a rolled camera, speckle, defocus and MJPEG; calibrated and
   measured the same way, with and without the lasers-off frame, and the spot centres against the
   beams' true image points (the estimator's bias), next to the same for the own model.
@@ -40,14 +40,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from algo.geometry import Pose
 from algo.vision import ibvs, laser, smd, tracking
+from catalog.boards import BoardLayout
 from cell.clock import SimClock
-from devices.boards import BoardLayout
-from devices.geometry import Pose
-from devices.sim.camera_model import board_art, laser_image
-from devices.sim.pcb import PcbWorld, PcbWorldConfig
-from devices.sim.pcb_demo import demo_board
-from devices.sim.pcb_render import MATERIAL_INDEX, plain_panel
+from worlds.imaging.camera_model import board_art, laser_image
+from worlds.pcb.demo import demo_board
+from worlds.pcb.render import MATERIAL_INDEX, plain_panel
+from worlds.pcb.world import PcbWorld, PcbWorldConfig
 
 # Paper, Table 4 (visual servoing, five placements per depth): (Rx, Ry, Ex, Ey, Et) per row.
 PAPER_TABLE4 = {
@@ -310,7 +310,7 @@ def run_depth(seed: int, trials: int, timings: dict[str, list[float]]) -> dict[s
 
 
 def run_depth_independent(seed: int, trials: int, timings: dict[str, list[float]]) -> dict[str, Any]:
-    """Laser depth on the second image model (devices/sim/camera_model): its own board, rig and optics.
+    """Laser depth on the second image model (worlds/imaging/camera_model): its own board, rig and optics.
 
     Calibrated the station's way (a plain panel at 200-400 mm every 20 mm), then measured over a
     textured board at the paper's Table 5 depths (trials in turn with a spot on mask, on a pad, on
@@ -365,7 +365,7 @@ def run_depth_independent(seed: int, trials: int, timings: dict[str, list[float]
         per_depth.append({"depth_mm": actual, "background": _stats(row)})
     bias = np.mean(centre_bias, axis=0) if centre_bias else np.zeros(2)
     return {
-        "model": "independent (devices/sim/camera_model: own board, rig with unequal lasers, rolled camera, "
+        "model": "independent (worlds/imaging/camera_model: own board, rig with unequal lasers, rolled camera, "
                  "speckle, JPEG)",
         "calibration": {"depths_mm": cal_depths, **{k: round(v, 4) for k, v in cal.fit.items()}},
         "per_depth": per_depth,

@@ -25,14 +25,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from algo.geometry import Pose
 from algo.vision import laser
+from catalog.boards import BoardLayout
 from cell.clock import SimClock
 from cell.station.config import load_station_config
 from cell.station.devices import build_world
-from devices.boards import BoardLayout
-from devices.geometry import Pose
-from devices.sim.pcb import PcbWorld
-from devices.sim.pcb_render import plain_panel
+from worlds.pcb.render import plain_panel
+from worlds.pcb.world import PcbWorld
 
 DEPTHS = (200.0, 225.0, 250.0, 275.0, 300.0, 325.0, 350.0, 375.0, 400.0)
 PAPER_TABLE5_DEPTHS = (200, 210, 220, 230, 240, 250, 320, 340, 360, 380, 400)

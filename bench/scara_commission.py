@@ -6,7 +6,7 @@ What a person does on the real cell (seed 001, section III), done on the simulat
 project's own calibration code:
 
 1. ``--views`` checkerboard shots (9 x 6 inner corners, 21.70 mm squares: the paper's square size)
-   at random tilts in front of the station's camera (`devices.sim.boards`, rendered through the
+   at random tilts in front of the station's camera (`worlds.imaging.calibration_boards`, rendered through the
    camera's true lens), then `algo.calibration.intrinsics.calibrate_camera` (what
    ``cell calibrate camera`` runs): the camera file;
 2. the same board lying flat on a plate of the plate's thickness, so its corners are in the plane of
@@ -44,10 +44,10 @@ from algo.calibration.undistort import Undistorter
 from cell.clock import SimClock
 from cell.station.config import load_station_config
 from devices.factory import WorldContext
-from devices.sim.boards import BoardRenderer, BoardTruth, CameraTruth, calibration_set
-from devices.sim.boards import Optics as BoardOptics
-from devices.sim.scara_cell import ScaraCellWorld
 from skills.station_camera import StationCamera
+from worlds.imaging.calibration_boards import BoardRenderer, BoardTruth, CameraTruth, calibration_set
+from worlds.imaging.calibration_boards import Optics as BoardOptics
+from worlds.scara.world import ScaraCellWorld
 
 BOARD = BoardTruth(9, 6, 21.7)          # seed 001, section III: 21.70 mm squares
 CHECKERBOARD = Checkerboard(9, 6, 21.7)

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from devices.geometry import Pose
+from algo.geometry import Pose
 from devices.scara.kinematics import ScaraKinematics, wrap_angle
 
 

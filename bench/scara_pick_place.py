@@ -42,9 +42,9 @@ from cell.station.config import load_station_config
 from cell.station.runtime import Station, StationOptions
 from cell.tree.registry import NodeRegistry
 from devices.factory import WorldContext
-from devices.sim.scara_cell import PAPER_MEAN_ERROR_MM, ScaraCellWorld
 from skills.holes import station_camera
 from skills.station_camera import StationCamera
+from worlds.scara.world import PAPER_MEAN_ERROR_MM, ScaraCellWorld
 
 STATION = "scara_pick_place"
 HOLE_MM = 22.0

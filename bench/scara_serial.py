@@ -20,11 +20,11 @@ import time
 
 import serial
 
+from devices.nullmodem import NullModem
 from devices.scara import protocol as p
 from devices.scara.adapter import ClearCoreLink
 from devices.scara.kinematics import ScaraConfig, ScaraKinematics
 from devices.scara.sim_controller import SimulatedClearCore
-from devices.sim.nullmodem import NullModem
 
 
 def _setup(link: ClearCoreLink, config: ScaraConfig) -> None:

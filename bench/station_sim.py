@@ -71,9 +71,9 @@ class Stopwatch:
 
 @contextmanager
 def breakdown() -> Iterator[Stopwatch]:
-    import devices.sim.qc_cameras as cameras
     import skills.quality.locate_part as locate_part
     import skills.quality.measure_part as measure_part
+    import worlds.qc.cameras as cameras
     from devices.ur.kinematics import URKinematics
 
     watch = Stopwatch()

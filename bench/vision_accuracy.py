@@ -9,7 +9,7 @@ uneven illumination, and defects: overall dimensions off by 0.2-1.5 mm, hole dia
 missing and extra holes, asymmetric parts upside down, shapes the catalog does not know. Locate:
 the flange camera (1280 x 720, ~0.25 mm/px) with one to three parts per frame, half the frames
 mapped through a homography to the table frame instead of a plain scale. Every figure is given for
-both image models (``own``: devices/sim/render.py; ``independent``: devices/sim/camera_model) on the
+both image models (``own``: worlds/imaging/render.py; ``independent``: worlds/imaging/camera_model) on the
 same scenes; the catalog gets issue 19's asymmetric L on top of the station's parts.
 
 Ours runs side by side with a plain threshold-and-contour baseline (the paper's method without the
@@ -39,14 +39,14 @@ from typing import Any
 import cv2
 import numpy as np
 
+from algo import polygon
 from algo.vision import flipped
 from algo.vision import measure as vm
 from algo.vision.locate import LocateResult, locate
 from algo.vision.plane import ImagePlane
-from devices import polygon
-from devices.parts import Catalog, HoleSpec, PartGeometry, PartSpec
-from devices.sim.camera_model import parts_image
-from devices.sim.render import FLANGE_WORKING_HEIGHT_MM, CameraView, Lighting, Optics, PlacedPart, render
+from catalog.parts import Catalog, HoleSpec, PartGeometry, PartSpec
+from worlds.imaging.camera_model import parts_image
+from worlds.imaging.render import FLANGE_WORKING_HEIGHT_MM, CameraView, Lighting, Optics, PlacedPart, render
 
 ROOT = Path(__file__).resolve().parents[1]
 CATALOG = ROOT / "trees" / "qc_parts.toml"
@@ -60,7 +60,7 @@ tolerance_mm = 0.6
 hole_tolerance_mm = 0.3
 """
 Renderer = Callable[[CameraView, Sequence[PlacedPart], Lighting, Optics, np.random.Generator], np.ndarray]
-# Both image models, on the same scenes (own: devices/sim/render.py; independent: devices/sim/camera_model).
+# Both image models, on the same scenes (own: worlds/imaging/render.py; independent: worlds/imaging/camera_model).
 IMAGE_MODELS: dict[str, Renderer] = {"own": render, "independent": parts_image.render}
 BAND_MM = 0.05
 

@@ -1,7 +1,7 @@
 """The zone check's cost per tick: the tool point in a box (the model before issue 24) next to the
 whole-arm geometry (a capsule per link from each arm's kinematics, the tool, a held part).
 
-One line tick of the proof (`devices.sim.zone_line`) judges two arms: the UR5 and the SCARA of
+One line tick of the proof (`worlds.line.world`) judges two arms: the UR5 and the SCARA of
 trees/line.toml, each at seeded random joints inside its limits. Measured per tick, in microseconds:
 
 - ``tool_point``: both tools' poses from forward kinematics, each tested against the zone box;
@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
+from algo.geometry import Pose
 from devices.collision.arms import ArmVolumes, ScaraBody, UR5Body
 from devices.collision.shapes import BoxVolume, PolyhedronVolume, ZoneVolume, min_distance
-from devices.geometry import Pose
 from devices.scara.kinematics import ScaraKinematics
 from devices.ur.kinematics import URKinematics
 

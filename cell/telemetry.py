@@ -9,7 +9,7 @@ Topics and their payloads (all keyword arguments):
 - ``frame``: camera (role), image (ndarray), timestamp, seq, overlays (list of `Overlay`)
 - ``measurement``: part_id, part (type or None), values (dict of numbers), verdict, reasons
 - ``located``: part_id, part, x_mm, y_mm, angle_deg, score, camera
-- ``target``: robot (role), pose (`devices.geometry.Pose`) or joints
+- ``target``: robot (role), pose (`algo.geometry.Pose`) or joints
 - ``part``: part_id, step, location (a part moved or its fate is known)
 - ``zone``: zone, side, state, signals (dict)
 - any other topic a station adds (``ibvs``, ``laser``, ...)

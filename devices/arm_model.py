@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Protocol
 
-from devices.geometry import Pose
+from algo.geometry import Pose
 
 
 class ArmKinematics(Protocol):

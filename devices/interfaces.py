@@ -20,8 +20,8 @@ from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from algo.geometry import Pose
 from devices.base import Device, OpStatus
-from devices.geometry import Pose
 
 Direction = Literal["in", "out"]
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from algo.geometry import Pose
 from devices.base import DeviceFault, OpStatus
-from devices.geometry import Pose
 from devices.interfaces import RobotState
 
 

@@ -23,9 +23,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from algo.geometry import Pose
 from devices.arm_model import ArmKinematics, KinematicArm
 from devices.base import Clock, DeviceFault, MoveRefused, OpStatus
-from devices.geometry import Pose
 from devices.interfaces import RobotState
 
 Target = Pose | tuple[float, ...]

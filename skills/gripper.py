@@ -13,11 +13,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from algo.geometry import Pose
 from cell.tree.ports import FLOAT, INT, DevicePort, InputPort
 from cell.tree.skill import ConditionSkill, Skill
 from cell.tree.status import IDLE, RUNNING, SUCCESS, Status
 from devices.base import OpStatus
-from devices.geometry import Pose
 from devices.interfaces import Robot, VacuumGripper
 from skills.targets import POSE_REF, TARGET_TABLES, StationTargets, announce_target, station_targets
 

@@ -29,6 +29,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from algo.geometry import Pose
 from algo.vision.circles import CircleSearch, FoundCircle, Polarity, find_circles
 from cell.errors import CellError
 from cell.station.tables import StationTables, Table, station_table
@@ -37,7 +38,6 @@ from cell.tree.ports import FLOAT, FLOATS, INT, DevicePort, InputPort, OutputPor
 from cell.tree.skill import Skill
 from cell.tree.status import FAILURE, RUNNING, SUCCESS, Status
 from devices.base import OpStatus
-from devices.geometry import Pose
 from devices.interfaces import Camera, Frame
 from devices.params import Params
 from skills.station_camera import StationCamera

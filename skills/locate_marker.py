@@ -24,13 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from algo.geometry import Pose
 from algo.vision.markers import DEFAULT_COLOURS, CameraModel, locate_markers
 from algo.vision.stereo import StereoRig
 from cell.station.tables import StationTables, Table, station_table
 from cell.tree.node import NodeError
 from cell.tree.ports import FLOAT, INT, STR, DevicePort, InputPort, OutputPort
 from cell.tree.status import SUCCESS, Status
-from devices.geometry import Pose
 from devices.interfaces import Camera, Frame
 from devices.params import Params
 from skills.stereo_grab import StereoGrab

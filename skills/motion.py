@@ -15,11 +15,11 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+from algo.geometry import Pose
 from cell.tree.ports import FLOAT, FLOATS, INT, DevicePort, InputPort, OutputPort, Port
 from cell.tree.skill import Skill
 from cell.tree.status import IDLE, RUNNING, SUCCESS, Status
 from devices.base import OpStatus
-from devices.geometry import Pose
 from devices.interfaces import Robot
 from skills.targets import (
     JOINTS_REF,

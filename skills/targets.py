@@ -28,9 +28,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from algo.geometry import Pose
 from cell.station.tables import EntryRef, StationTables, Table, station_table
 from cell.tree.ports import FLOATS, PortType, parse_floats
-from devices.geometry import Pose
 from devices.interfaces import Robot
 from devices.params import ConfigError, Params
 

@@ -1,13 +1,19 @@
 """Imports flow one way between the layers (see the working agreement's "Layers").
 
-- ``devices/`` imports nothing from ``cell`` or ``skills``;
-- the core ``cell/`` never imports ``skills``, the command line included (``cell calibrate``, ``cell
-  laser``, ``cell vision`` run the algorithms of ``algo/``); skills reach the core only through the
-  ``cell.skills`` / ``cell.services`` entry points, which name them in pyproject.toml and are loaded by
-  name, not imported;
-- ``algo/`` (pure algorithms) imports neither ``skills`` nor the core, but for the core's error types
-  (``cell.errors``, a module that imports nothing), so skills and the CLI can share it;
-- ``skills/`` never imports the applications ``cell.cli`` or the daemon ``cell.daemon``.
+- ``devices/`` imports nothing from ``cell``, ``skills``, ``worlds`` or ``catalog``: a device kind's
+  simulator sits beside its adapter and needs no world;
+- the core ``cell/`` never imports ``skills`` or ``worlds``, the command line included (``cell calibrate``,
+  ``cell laser``, ``cell vision`` run the algorithms of ``algo/``); skills and worlds reach the core only
+  through the ``cell.skills`` / ``cell.services`` / ``cell.worlds`` / ``cell.devices`` entry points, which
+  name them in pyproject.toml and are loaded by name, not imported;
+- ``algo/`` (pure algorithms) imports neither ``skills``, ``worlds`` nor the core, but for the core's error
+  types (``cell.errors``, a module that imports nothing), so skills and the CLI can share it;
+- ``catalog/`` (parts, boards, grip points: data) imports neither ``skills``, ``worlds`` nor the core, and
+  of ``devices`` only its file reading (``devices.params``), so skills, worlds and algorithms can read it;
+- ``worlds/`` (simulated physics) imports neither ``skills`` nor the core: a world is what the cell runs
+  against, not part of it;
+- ``skills/`` never imports the applications ``cell.cli`` or the daemon ``cell.daemon``, nor ``worlds``
+  (a skill runs the same on real devices).
 
 Every import counts: at module level, inside functions, under ``TYPE_CHECKING``, relative ones, and a
 string given to ``importlib.import_module`` / ``importlib.util.find_spec`` / ``__import__``.
@@ -76,22 +82,39 @@ def violations(folder: str, forbidden: tuple[str, ...], *, exempt: tuple[str, ..
     return sorted(set(found))
 
 
-def test_devices_import_nothing_from_cell_or_skills() -> None:
-    assert violations("devices", ("cell", "skills")) == []
+ERRORS = ("imports cell.errors", "imports cell.errors.CellError", "imports cell.errors.SourceError")
 
 
-def test_the_core_never_imports_skills() -> None:
-    assert violations("cell", ("skills",)) == []
+def test_devices_import_nothing_from_cell_skills_worlds_or_catalog() -> None:
+    assert violations("devices", ("cell", "skills", "worlds", "catalog")) == []
 
 
-def test_algorithms_import_neither_skills_nor_the_core() -> None:
-    found = violations("algo", ("skills", "cell"))
-    assert [v for v in found if not v.endswith(("imports cell.errors", "imports cell.errors.CellError",
-                                                "imports cell.errors.SourceError"))] == []
+def test_the_core_never_imports_skills_or_worlds() -> None:
+    assert violations("cell", ("skills", "worlds")) == []
 
 
-def test_skills_never_import_the_cli_or_the_daemon() -> None:
-    assert violations("skills", ("cell.cli", "cell.daemon")) == []
+def test_algorithms_import_neither_skills_worlds_nor_the_core() -> None:
+    found = violations("algo", ("skills", "worlds", "cell"))
+    assert [v for v in found if not v.endswith(ERRORS)] == []
+
+
+def test_catalogs_import_only_algorithms_and_the_file_reading_of_devices() -> None:
+    found = violations("catalog", ("skills", "worlds", "cell", "devices"))
+    assert [v for v in found if not v.endswith(ERRORS) and "imports devices.params" not in v] == []
+
+
+def test_worlds_import_neither_skills_nor_the_core() -> None:
+    assert violations("worlds", ("skills", "cell")) == []
+
+
+def test_skills_never_import_the_cli_the_daemon_or_worlds() -> None:
+    assert violations("skills", ("cell.cli", "cell.daemon", "worlds")) == []
+
+
+def test_every_layer_is_checked() -> None:
+    """A new top-level package gets a rule here before it gets code."""
+    packages = {p.parent.name for p in ROOT.glob("*/__init__.py")}
+    assert packages == {"cell", "skills", "devices", "algo", "catalog", "worlds"}
 
 
 @pytest.mark.parametrize("source,expected", [

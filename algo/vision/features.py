@@ -15,11 +15,11 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from algo import polygon
 from algo.vision.fits import Circle, fit_circle
 from algo.vision.plane import ImagePlane
 from algo.vision.segment import Blob
 from algo.vision.subpixel import EdgePoints, refine_all
-from devices import polygon
 
 # Edge points refined per contour: enough for line and circle fits far below 0.01 px of noise.
 _OUTLINE_POINTS = 900

@@ -14,8 +14,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from devices import polygon
-from devices.parts import HoleSpec, PartSpec
+from algo import polygon
+from catalog.parts import HoleSpec, PartSpec
 
 
 def mirrored(spec: PartSpec) -> PartSpec:

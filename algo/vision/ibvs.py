@@ -82,7 +82,7 @@ def looking_down_rotation(yaw_rad: float, mount_yaw_rad: float = 0.0) -> np.ndar
     """Camera-to-base rotation of a camera looking straight down from a SCARA tool at `yaw_rad`.
 
     Columns are the camera axes in the base frame: camera x along the tool's x, camera y along
-    minus the tool's y, the optical axis down (the simulator's mounting, `devices.sim.pcb_optics`).
+    minus the tool's y, the optical axis down (the simulator's mounting, `worlds.pcb.optics`).
     """
     a = yaw_rad + mount_yaw_rad
     c, s = math.cos(a), math.sin(a)

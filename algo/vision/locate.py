@@ -20,7 +20,7 @@ import numpy as np
 from algo.vision.part_view import PartView, min_blob_area_px, reported_angle, view_part
 from algo.vision.plane import ImagePlane
 from algo.vision.segment import segment
-from devices.parts import Catalog
+from catalog.parts import Catalog
 
 
 @dataclass(frozen=True, eq=False)

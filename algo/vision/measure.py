@@ -23,7 +23,7 @@ import numpy as np
 from algo.vision.part_view import PartView, min_blob_area_px, reported_angle, view_part
 from algo.vision.plane import ImagePlane
 from algo.vision.segment import segment
-from devices.parts import Catalog, PartSpec
+from catalog.parts import Catalog, PartSpec
 
 NO_PART = "no_part"
 UNKNOWN_SHAPE = "unknown_shape"

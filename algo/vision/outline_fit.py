@@ -16,11 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from algo import polygon
 from algo.vision.features import blur_corrected_circle
 from algo.vision.fits import Circle, Line, fit_line, intersect
 from algo.vision.shape_match import Pose
-from devices import polygon
-from devices.parts import PartSpec
+from catalog.parts import PartSpec
 
 _MIN_POINTS_PER_EDGE = 6
 

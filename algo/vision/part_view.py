@@ -15,13 +15,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from algo import polygon
 from algo.vision.features import PartFeatures, measure_blob, with_precise_holes
 from algo.vision.outline_fit import FittedOutline, fit_outline
 from algo.vision.plane import ImagePlane
 from algo.vision.segment import Blob
 from algo.vision.shape_match import ShapeMatch, holes_in_part_frame, match, rematch
-from devices import polygon
-from devices.parts import Catalog
+from catalog.parts import Catalog
 
 
 @dataclass(frozen=True, eq=False)

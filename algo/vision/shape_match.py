@@ -21,10 +21,10 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from algo import polygon
 from algo.vision import flipped
 from algo.vision.features import HoleFeature, PartFeatures
-from devices import polygon
-from devices.parts import Catalog, PartSpec
+from catalog.parts import Catalog, PartSpec
 
 # matchShapes (CONTOURS_MATCH_I1) distance at which the reported score reaches 0.
 HU_LIMIT = 0.15

@@ -157,7 +157,7 @@ def toml_problems(path: Path, registry: NodeRegistry) -> list[Problem]:
         return found
     if not tables & {"station", "devices"}:
         if "parts" in tables:
-            from devices.parts import Catalog
+            from catalog.parts import Catalog
 
             Catalog.load(path)            # a part catalog (trees/qc_parts.toml): its own errors, with lines
             return []

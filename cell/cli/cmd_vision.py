@@ -44,7 +44,7 @@ def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     # Imported here so `cell --help` stays fast and a broken OpenCV only breaks these commands.
     import cv2
 
-    from devices.parts import Catalog
+    from catalog.parts import Catalog
 
     plane, undistort = _plane(args)
     catalog = Catalog.load(args.catalog)

@@ -28,10 +28,10 @@ from typing import Any
 
 import rerun as rr
 
+from algo.geometry import Pose
 from cell.alarms import Alarm, Event
 from cell.recording.columns import ColumnBatch
 from cell.tree.blackboard import json_value
-from devices.geometry import Pose
 
 Now = Callable[[], tuple[int, float]]
 

@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from algo.geometry import Pose
 from cell.recording.columns import rotvec_to_quaternion
 from cell.station.config import StationConfig
-from devices.geometry import Pose
 
 
 @dataclass(frozen=True)

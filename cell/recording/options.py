@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from algo.geometry import Pose
 from cell.errors import CellError
-from devices.geometry import Pose
 from devices.params import Params
 
 

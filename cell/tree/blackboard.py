@@ -22,8 +22,8 @@ from collections import deque
 from collections.abc import Mapping
 from typing import Any
 
+from algo.geometry import Pose
 from cell.tree.ports import STR, PortType
-from devices.geometry import Pose
 
 Journal = deque  # deque[tuple[Blackboard, str]], bounded: see `new_journal`
 

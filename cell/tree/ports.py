@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from devices.geometry import Pose
+from algo.geometry import Pose
 
 Direction = Literal["in", "out", "inout"]
 

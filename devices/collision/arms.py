@@ -32,9 +32,9 @@ from typing import Any
 
 import numpy as np
 
+from algo.geometry import Pose, rotvec_to_matrix
 from devices.collision.distance import Vec
 from devices.collision.shapes import Capsule
-from devices.geometry import Pose, rotvec_to_matrix
 from devices.params import Params
 from devices.scara.kinematics import ScaraKinematics
 from devices.ur.kinematics import URKinematics
@@ -163,7 +163,7 @@ class UR5Body(ArmBody):
     def linear_path(self, start: Sequence[float], target: Pose, spacing_mm: float = 20.0) -> list[tuple[float, ...]]:
         """Joint values along a straight tool move, following the start's IK branch (as the simulated
         and the real controller do); stops at the first sample with no solution."""
-        from devices.sim.motion import LinearPath
+        from devices.motion import LinearPath
         kin = self.kinematics
         path = LinearPath(kin.forward(start), target)
         count = int(min(100, max(2, math.ceil(max(path.distance / spacing_mm, path.angle / 0.05)))))
@@ -206,7 +206,7 @@ class ScaraBody(ArmBody):
 
 class ToolBody(ArmBody):
     """A robot whose links are not modelled (a gantry): its tool alone. Its joints are the tool's x, y,
-    z (`devices.sim.cartesian`), so both kinds of move are straight lines of the tool."""
+    z (`devices.cartesian.sim`), so both kinds of move are straight lines of the tool."""
 
     def linear_path(self, start: Sequence[float], target: Pose, spacing_mm: float = 20.0) -> list[tuple[float, ...]]:
         end = (target.x, target.y, target.z)

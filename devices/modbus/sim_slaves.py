@@ -35,7 +35,7 @@ from devices.modbus.registers import (
     ReadPoint,
     RegisterMap,
 )
-from devices.sim.nullmodem import NullModem
+from devices.nullmodem import NullModem
 
 REQUESTS = "a>b"    # master (port_a) to slaves (port_b)
 RESPONSES = "b>a"

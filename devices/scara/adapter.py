@@ -31,10 +31,10 @@ from typing import Literal
 
 import serial
 
+from algo.geometry import Pose
 from devices.arm_model import KinematicArm
 from devices.base import DeviceFault, OpStatus
 from devices.factory import BuildContext
-from devices.geometry import Pose
 from devices.interfaces import Direction, RobotState
 from devices.kinds import DeviceKind
 from devices.params import Params

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
-from devices.geometry import Pose
+from algo.geometry import Pose
 from devices.params import Params
 
 Elbow = Literal["right", "left"]

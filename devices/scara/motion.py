@@ -7,7 +7,7 @@ The ramps are the ones the paper's firmware gets from the AccelStepper library (
 decelerates at that rate from wherever the move is, so a stop never overshoots the target.
 
 Every move is a path ``u -> joints`` for u in [0, 1] and one ramp in u (the trapezoid and braking
-profiles of `devices.sim.motion`, shared with the simulated UR). A joint move is a straight
+profiles of `devices.motion`, shared with the simulated UR). A joint move is a straight
 line in joint space whose ramp is scaled so that no axis exceeds its speed or acceleration (all
 axes start and finish together); a linear move follows the straight tool line through the inverse
 kinematics in the elbow it starts in. Targets are rounded to whole motor counts, as a step/direction
@@ -21,10 +21,10 @@ import math
 from collections.abc import Sequence
 from typing import Literal
 
+from algo.geometry import Pose
 from devices.base import MoveRefused
-from devices.geometry import Pose
+from devices.motion import Braking, Trapezoid
 from devices.scara.kinematics import ScaraKinematics, UnreachableError, wrap_angle
-from devices.sim.motion import Braking, Trapezoid
 
 MoveResult = Literal["idle", "running", "done", "stopped", "faulted"]
 

@@ -5,7 +5,7 @@ frame (a frame that fails its checksum is answered ``0 NK bad_frame`` and never 
 the arm's configuration, homes, moves the arm with the shared motion model
 (`devices.scara.motion`), watches the host (a move stops when the host falls silent) and holds the
 I/O. `SimulatedClearCore` runs it in real time on its own thread behind a pyserial port, so the real
-adapter and the real pyserial code run against it over a `devices.sim.nullmodem.NullModem` pty pair.
+adapter and the real pyserial code run against it over a `devices.nullmodem.NullModem` pty pair.
 
 Fault injection: wire faults with `LineFaults` (a NullModem manipulator that drops, corrupts,
 duplicates, re-sequences or replaces whole frames) plus the NullModem's own ``delay_s`` and
@@ -25,15 +25,15 @@ from typing import Literal
 
 import serial
 
+from algo.geometry import Pose
 from devices.base import Clock
 from devices.factory import BuildContext
-from devices.geometry import Pose
 from devices.kinds import DeviceKind
+from devices.nullmodem import NullModem
 from devices.scara import protocol as p
 from devices.scara.adapter import ClearCoreScara, read_link_settings
 from devices.scara.kinematics import AxisConfig, ScaraConfig, ScaraKinematics
 from devices.scara.motion import MoveRefused, ScaraMotion
-from devices.sim.nullmodem import NullModem
 
 FIRMWARE_NAME = "cell-sim-clearcore"
 

@@ -17,9 +17,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from algo.geometry import Pose
 from devices.base import Clock, DeviceFault, OpStatus
 from devices.factory import BuildContext
-from devices.geometry import Pose
 from devices.interfaces import Direction
 from devices.kinds import DeviceKind
 from devices.scara import protocol as p

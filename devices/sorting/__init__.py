@@ -1,1 +1,2 @@
-"""The sorting line of paper 002: parallelogram arms, the line's layout, and its simulated world."""
+"""The sorting line of paper 002: parallelogram arms (kinematics, simulator) and the line's layout; its
+simulated world is `worlds.sorting`."""

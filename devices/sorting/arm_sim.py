@@ -2,7 +2,7 @@
 
 The arm is the paper's (002, section III): three stepper joints, a parallelogram that keeps the
 vacuum cup level (`devices.sorting.kinematics`). Moves follow the shared trapezoid motion model
-(`devices.sim.motion`): joint moves are synchronised (``movej``-like), linear moves run the cup on a
+(`devices.motion`): joint moves are synchronised (``movej``-like), linear moves run the cup on a
 straight line, each point of which is solved by the closed-form inverse kinematics; a line that
 leaves the reach anywhere is refused before anything moves. Everything is a function of the injected
 clock: the same commands at the same ticks give the same run. No threads.
@@ -25,10 +25,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from algo.geometry import Pose
 from devices.base import Clock, MoveRefused
-from devices.geometry import Pose
 from devices.kinds import DeviceKind
-from devices.sim.motion import JointMotion, LinearMotion
+from devices.motion import JointMotion, LinearMotion
 from devices.sim_arm import SimArm, Target
 from devices.sorting.kinematics import ParallelArmKinematics, ReachError
 

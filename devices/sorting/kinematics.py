@@ -28,7 +28,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from devices.geometry import Pose
+from algo.geometry import Pose
 from devices.params import Params
 
 JOINTS = 3

@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from devices.geometry import Pose
+from algo.geometry import Pose
 from devices.params import ConfigError, Params
 from devices.sorting.kinematics import ArmGeometry
 

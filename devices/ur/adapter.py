@@ -27,15 +27,15 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from algo.geometry import Pose
 from devices.base import Clock, DeviceFault, OpStatus
 from devices.factory import BuildContext
-from devices.geometry import Pose
 from devices.interfaces import Direction, RobotState
 from devices.kinds import DeviceKind
-from devices.sim.ur5 import MotionLimits, ur_signals
 from devices.ur.kinematics import UR5_JOINT_LIMITS, URKinematics, joint_values, pose_error, rotation_between
 from devices.ur.link import WorkerLink
 from devices.ur.modes import fault_from_state, robot_mode_name, runtime_state_name, safety_mode_name
+from devices.ur.sim import MotionLimits, ur_signals
 
 
 @dataclass(frozen=True)

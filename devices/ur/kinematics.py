@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from devices.geometry import Pose, matrix_to_rotvec, rotvec_to_matrix
-from devices.sim.motion import LinearPath
+from algo.geometry import Pose, matrix_to_rotvec, rotvec_to_matrix
+from devices.motion import LinearPath
 
 TWO_PI = 2.0 * math.pi
 

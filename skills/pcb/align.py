@@ -19,11 +19,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from algo.geometry import Pose
 from algo.vision import ibvs, smd, tracking
 from cell.telemetry import Overlay
 from cell.tree.node import NodeError
 from cell.tree.ports import ANY, FLOAT, FLOATS, INT, STR, DevicePort, InputPort, OutputPort, Port
-from devices.geometry import Pose
 from devices.interfaces import Camera, Robot
 from skills.pcb.mount import end_effector
 from skills.pcb.procedure import FAILURE_PORT, ProcedureSkill, StepFailed, Steps

@@ -23,10 +23,10 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+from algo.geometry import Pose
 from cell.tree.node import NodeError
 from cell.tree.ports import ANY, BOOL, FLOAT, FLOATS, INT, STR, DevicePort, InputPort, OutputPort, Port
 from cell.tree.status import SUCCESS, Status
-from devices.geometry import Pose
 from devices.interfaces import DigitalIO, Robot, VacuumGripper
 from skills.pcb.procedure import FAILURE_PORT, ProcedureSkill, StepFailed, Steps
 from skills.pcb.profile import PROFILE, DwellProfile

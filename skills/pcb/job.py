@@ -35,13 +35,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from catalog.boards import BoardComponent, BoardLayout, load_board_file
 from cell.records import PartRecord
 from cell.station.tables import Table, station_table
 from cell.tree.node import NodeError
 from cell.tree.ports import FLOAT, FLOATS, INT, STR, DevicePort, InOutPort, OutputPort
 from cell.tree.skill import Skill
 from cell.tree.status import FAILURE, SUCCESS, Status
-from devices.boards import BoardComponent, BoardLayout, load_board_file
 from devices.interfaces import VacuumGripper
 from devices.params import ConfigError, Params
 from skills.pcb.procedure import FAILURE_PORT

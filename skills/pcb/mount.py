@@ -22,12 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from algo.calibration.undistort import Undistorter
+from algo.geometry import Pose
 from algo.vision.ibvs import CameraIntrinsics, looking_down_rotation
 from algo.vision.laser import LaserCalibration, load_calibration
 from cell.errors import CellError
 from cell.station.tables import Table, station_table
 from cell.tree.node import Node
-from devices.geometry import Pose
 from devices.params import Params
 
 

@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
+from algo.geometry import Pose
 from cell.tree.node import NodeError
 from cell.tree.ports import FLOAT, FLOATS, INT, STR, DevicePort, InputPort, OutputPort, Port
-from devices.geometry import Pose
 from devices.interfaces import Robot
 from skills.pcb.mount import end_effector
 from skills.pcb.procedure import FAILURE_PORT, SPEED_PORT, ProcedureSkill, StepFailed, Steps

@@ -19,12 +19,12 @@ import math
 from collections.abc import Generator
 from typing import Any, ClassVar, TypeVar
 
+from algo.geometry import Pose
 from cell.station.tables import Table
 from cell.tree.ports import ANY, FLOAT, INT, InputPort, OutputPort
 from cell.tree.skill import Skill
 from cell.tree.status import FAILURE, RUNNING, SUCCESS, Status
 from devices.base import Device, DeviceFault, OpStatus
-from devices.geometry import Pose
 from devices.interfaces import Camera, Robot
 from skills.pcb.mount import END_EFFECTOR
 from skills.targets import TARGET_TABLES, StationTargets, announce_target, station_targets

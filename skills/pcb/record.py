@@ -4,7 +4,7 @@
 position in ``located``, the laser depth in ``measurement``), so a run killed half-way still has it;
 `RecordComponent` commits the component's fate: ``removed`` (to the scrap bin) or ``failed`` (left on
 the board) with the failing step's reason code. ``cell run --sim`` grades these records against the
-simulated truth (`devices.sim.pcb_score`).
+simulated truth (`worlds.pcb.score`).
 """
 
 from __future__ import annotations

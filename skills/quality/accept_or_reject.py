@@ -17,12 +17,12 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+from algo.geometry import Pose
 from cell.errors import CellError
 from cell.tree.node import NodeError
 from cell.tree.ports import INT, STR, DevicePort, InOutPort, InputPort, OutputPort, Port
 from cell.tree.skill import Skill
 from cell.tree.status import RUNNING, SUCCESS, Status
-from devices.geometry import Pose
 from devices.interfaces import DigitalIO
 from skills.quality.storage import STORAGE, StationStorage, station_storage
 from skills.targets import JOINTS, JOINTS_REF, POSE_REF, POSES

@@ -32,9 +32,9 @@ from typing import Any
 import numpy as np
 
 from algo.calibration.plane_file import plane_from_homography_file
+from algo.geometry import Pose
 from algo.vision.plane import ImagePlane
 from cell.station.tables import StationTables, Table, station_table
-from devices.geometry import Pose
 from devices.interfaces import Robot
 from devices.params import ConfigError, Params
 from skills.targets import POSES
@@ -141,7 +141,7 @@ def read_camera_plane(calibration: Params, camera: str, poses: dict[str, Pose]) 
 
 
 def _looking_down(mm_per_px: float, center: list[float], yaw: float, size: tuple[int, int]) -> np.ndarray:
-    """Image px -> plane mm for a camera square above the plane (as `devices.sim.render.CameraView`
+    """Image px -> plane mm for a camera square above the plane (as `worlds.imaging.render.CameraView`
     builds it): image x along plane angle `yaw`, image y along the plane's direction 90 deg clockwise
     from it, as a camera looking down sees the plane."""
     c, s = math.cos(yaw), math.sin(yaw)

@@ -1,7 +1,7 @@
 """Where to put the cup on a part the catalog does not know: found in the flange camera's image.
 
 A part of an unknown shape still has to be carried to the reject bin, so the station grips it by the
-rule it uses for catalog parts (`devices.grip`): at its centroid when the cup fits there, else at the
+rule it uses for catalog parts (`catalog.grip`): at its centroid when the cup fits there, else at the
 nearest point where the whole lip rests on material. Here the material is the part's blob in the
 image, its holes cut out; a distance transform gives every pixel's clearance.
 """
@@ -15,7 +15,7 @@ from algo.vision.locate import Located
 from algo.vision.part_view import min_blob_area_px
 from algo.vision.plane import ImagePlane
 from algo.vision.segment import segment
-from devices.parts import Catalog
+from catalog.parts import Catalog
 
 
 def grip_in_image(image: np.ndarray, found: Located, plane: ImagePlane, catalog: Catalog,

@@ -19,11 +19,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from algo.geometry import Pose, matrix_to_rotvec
 from algo.vision.locate import Located, locate
 from cell.tree.node import NodeError
 from cell.tree.ports import ANY, FLOAT, STR, InputPort, OutputPort, Port
 from cell.tree.status import SUCCESS, Status
-from devices.geometry import Pose, matrix_to_rotvec
 from devices.interfaces import Frame, Robot
 from skills.quality.camera_plane import CameraPlane
 from skills.quality.grip_in_image import grip_in_image

@@ -3,7 +3,7 @@
 ::
 
     [parts]
-    catalog = "qc_parts.toml"       # the part catalog (devices.parts), relative to the station file
+    catalog = "qc_parts.toml"       # the part catalog (catalog.parts), relative to the station file
     pick_z = 3.0                    # tool z when the cup touches a part lying in the picking zone (mm)
     cup_diameter_mm = 10.0          # the suction cup's lip
     grip_margin_mm = 1.5            # material the cup needs beyond its lip to seal reliably
@@ -11,7 +11,7 @@
     plate = [20.5, 15.1]
 
 A catalog part without a grip point is gripped at its centroid, or at the point nearest it where the
-cup fits (`devices.grip.default_grip`); a part the catalog does not know at the same rule applied to
+cup fits (`catalog.grip.default_grip`); a part the catalog does not know at the same rule applied to
 what the camera sees of it. Declared as `PARTS` by the skills that read it (`cell.station.tables`).
 """
 
@@ -21,10 +21,10 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from catalog.grip import default_grip, seal_clearance
+from catalog.parts import Catalog, PartSpec
 from cell.station.tables import StationTables, Table, station_table
-from devices.grip import default_grip, seal_clearance
 from devices.params import Params
-from devices.parts import Catalog, PartSpec
 
 
 @dataclass

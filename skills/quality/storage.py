@@ -26,8 +26,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from algo.geometry import Pose
 from cell.station.tables import StationTables, Table, station_table
-from devices.geometry import Pose
 from devices.params import ConfigError, Params
 from skills.targets import JOINTS, POSES, NamedTarget
 

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 from typing import Any
 
+from algo.geometry import Pose
 from algo.vision.shape_class import Catalog, Classification
 from cell.tree.ports import ANY, FLOAT, INT, STR, InputPort, OutputPort
 from cell.tree.skill import Skill
 from cell.tree.status import SUCCESS, Status
-from devices.geometry import Pose
 from skills.sorting.locate import SeenObject
 from skills.sorting.station import LINE_LAYOUT, OBJECT_CATALOG, catalog, line_layout
 

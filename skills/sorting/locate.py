@@ -15,11 +15,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from algo.geometry import Pose
 from algo.vision.stereo import LocatedObject, StereoRig, locate_objects, mm_per_px
 from cell.station.tables import StationTables, Table, station_table
 from cell.tree.ports import INT, DevicePort, InputPort, OutputPort
 from cell.tree.status import SUCCESS, Status
-from devices.geometry import Pose
 from devices.interfaces import Camera, Frame
 from devices.params import Params
 from skills.sorting.station import STEREO_RIG, stereo_rig

@@ -23,12 +23,12 @@ from __future__ import annotations
 import math
 from typing import Any, Protocol, runtime_checkable
 
+from algo.geometry import Pose
 from cell.tree.node import NodeError
 from cell.tree.ports import BOOL, FLOAT, FLOATS, INT, STR, DevicePort, InputPort, OutputPort
 from cell.tree.skill import Skill
 from cell.tree.status import RUNNING, SUCCESS, Status
 from devices.base import DeviceFault, OpStatus
-from devices.geometry import Pose
 from devices.modbus.slave_arm import BusExchange, SlaveArm
 from devices.sorting.kinematics import ParallelArmKinematics, ReachError
 from devices.sorting.layout import LineLayout

@@ -18,11 +18,11 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from algo.geometry import Pose
 from devices.base import DeviceFault, OpStatus
 from devices.collision.arms import ArmBody, pose_at
 from devices.collision.distance import lerp
 from devices.collision.shapes import Capsule, ZoneVolume
-from devices.geometry import Pose
 from devices.interfaces import DigitalIO, Direction
 from devices.robot_proxy import RobotProxy
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from devices.sim.boards import BoardTruth, CameraTruth, Optics
+from worlds.imaging.calibration_boards import BoardTruth, CameraTruth, Optics
 
 # A 640 x 480 camera with an ordinary lens (k3 = 0) and an off-centre principal point.
 CAMERA = CameraTruth.pinhole(640, 480, 600.0, dist=(-0.18, 0.06, 0.0004, -0.0006, 0.0), principal=(323.5, 236.2))

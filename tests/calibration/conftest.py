@@ -11,7 +11,7 @@ from calib_kit import BOARD, CAMERA, DISTANCE_MM, OPTICS, RIG_ROTATION, RIG_TRAN
 
 from algo.calibration.board import Checkerboard
 from algo.calibration.intrinsics import CameraCalibration, calibrate_camera
-from devices.sim.boards import CameraTruth, RenderedView, calibration_set, stereo_calibration_set
+from worlds.imaging.calibration_boards import CameraTruth, RenderedView, calibration_set, stereo_calibration_set
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,7 @@ from calib_kit import BOARD, CAMERA, DISTANCE_MM, OPTICS
 
 from algo.calibration.board import BoardSearch, Checkerboard, find_board
 from algo.calibration.errors import CalibrationError
-from devices.sim.boards import BoardRenderer, BoardTruth, CameraTruth, Optics, RenderedView, random_pose
+from worlds.imaging.calibration_boards import BoardRenderer, BoardTruth, CameraTruth, Optics, RenderedView, random_pose
 
 
 def _good(views: list[RenderedView]) -> list[RenderedView]:

@@ -14,7 +14,7 @@ from calib_kit import BOARD
 
 from algo.calibration.files import load_camera, load_homography, load_rigid, load_stereo
 from algo.calibration.undistort import Undistorter
-from devices.sim.boards import RenderedView
+from worlds.imaging.calibration_boards import RenderedView
 
 
 def cell(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:

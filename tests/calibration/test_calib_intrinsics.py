@@ -17,7 +17,7 @@ from algo.calibration.intrinsics import (
     calibrate_camera,
     calibrate_corners,
 )
-from devices.sim.boards import BoardRenderer, CameraTruth, RenderedView, point_set
+from worlds.imaging.calibration_boards import BoardRenderer, CameraTruth, RenderedView, point_set
 
 
 def test_recovers_focal_principal_point_and_lens(calibration: CameraCalibration, camera_truth: CameraTruth) -> None:

@@ -10,7 +10,7 @@ from calib_kit import BOARD, CAMERA, RIG_ROTATION, RIG_TRANSLATION, RIGHT_CAMERA
 from algo.calibration.board import Checkerboard
 from algo.calibration.errors import CalibrationError
 from algo.calibration.stereo import StereoCalibration, calibrate_stereo, triangulate
-from devices.sim.boards import RenderedView
+from worlds.imaging.calibration_boards import RenderedView
 
 
 @pytest.fixture(scope="module")

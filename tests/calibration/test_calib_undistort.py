@@ -15,7 +15,7 @@ from algo.calibration.files import save
 from algo.calibration.intrinsics import CameraCalibration
 from algo.calibration.undistort import Undistorter
 from devices.interfaces import Frame
-from devices.sim.boards import BoardRenderer, random_pose
+from worlds.imaging.calibration_boards import BoardRenderer, random_pose
 
 
 @pytest.fixture(scope="module")

@@ -57,7 +57,7 @@ def test_raise_alarm_mistakes_are_load_errors(tmp_path: Path, attrs: str, messag
 
 
 def test_wait_timeout_raises_the_named_alarm(tmp_path: Path) -> None:
-    from devices.sim.ur5 import SimUR5
+    from devices.ur.sim import SimUR5
 
     path = tmp_path / "t.xml"
     path.write_text('<root BTCPP_format="4" main_tree_to_execute="Main"><BehaviorTree ID="Main">'
@@ -84,7 +84,7 @@ def test_wait_timeout_raises_the_named_alarm(tmp_path: Path) -> None:
 
 
 def test_wait_without_timeout_alarm_raises_none(tmp_path: Path) -> None:
-    from devices.sim.ur5 import SimUR5
+    from devices.ur.sim import SimUR5
 
     path = tmp_path / "t.xml"
     path.write_text('<root BTCPP_format="4" main_tree_to_execute="Main"><BehaviorTree ID="Main">'

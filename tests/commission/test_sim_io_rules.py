@@ -1,4 +1,4 @@
-"""Simulated inputs that answer (`devices.sim.io_rules`): following a condition with on/off delays, pulses,
+"""Simulated inputs that answer (`worlds.common.io_rules`): following a condition with on/off delays, pulses,
 periodic signals, and a fault rate drawn from the seed."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from devices.sim.io_rules import InputRule, parse_signal_condition
+from worlds.common.io_rules import InputRule, parse_signal_condition
 
 STEP = 0.02
 KNOWN = {"digital_out0", "digital_out1", "press.loaded"}

@@ -8,11 +8,11 @@ from typing import Any
 
 import pytest
 
+from algo.geometry import Pose
 from cell.clock import SimClock
 from devices.factory import BuildContext, WorldContext
-from devices.geometry import Pose
 from devices.params import ConfigError, Params, TomlSource
-from devices.sim.basic_world import BasicCellWorld
+from worlds.basic.world import BasicCellWorld
 
 PRESS = """
 [sim.places.feeder]

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import pytest
 
+from algo.geometry import Pose
 from devices.base import OpStatus
-from devices.geometry import Pose
 from devices.interfaces import Robot
 
 

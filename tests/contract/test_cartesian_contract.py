@@ -8,10 +8,10 @@ from collections.abc import Callable, Iterator
 import pytest
 from robot_contract import RobotContract, RobotHarness
 
+from algo.geometry import Pose
 from cell.clock import SimClock
-from devices.geometry import Pose
-from devices.sim.amr import SimAMR
-from devices.sim.cartesian import SimCartesianRobot
+from devices.amr.sim import SimAMR
+from devices.cartesian.sim import SimCartesianRobot
 
 HOME = Pose(0.0, 0.0, 250.0)
 

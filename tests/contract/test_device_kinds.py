@@ -12,10 +12,10 @@ from cell.clock import SimClock
 from devices.factory import BuildContext, WorldContext
 from devices.kinds import GROUP, DeviceKind, kind_named, simulate, simulated_kinds
 from devices.params import ConfigError, TomlSource
-from devices.sim.basic_world import BasicCellWorld
-from devices.sim.ur5 import SimUR5
-from devices.sim.vacuum import SimVacuumGripper
-from devices.sim.zone_line import RobotOnWires, ZoneLineWorld
+from devices.ur.sim import SimUR5
+from devices.vacuum.sim import SimVacuumGripper
+from worlds.basic.world import BasicCellWorld
+from worlds.line.world import RobotOnWires, ZoneLineWorld
 
 LINE = Path(__file__).resolve().parents[2] / "trees" / "line.toml"
 

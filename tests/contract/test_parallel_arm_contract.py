@@ -8,8 +8,8 @@ from collections.abc import Callable, Iterator
 import pytest
 from robot_contract import RobotContract, RobotHarness
 
+from algo.geometry import Pose
 from cell.clock import SimClock
-from devices.geometry import Pose
 from devices.sorting.arm_sim import SimParallelArm
 
 HOME = (0.0, 0.0, 0.0)

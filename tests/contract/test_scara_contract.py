@@ -11,13 +11,13 @@ import pytest
 from io_contract import IOContract, IOHarness
 from robot_contract import RobotContract, RobotHarness
 
+from algo.geometry import Pose
 from cell.clock import SimClock
-from devices.geometry import Pose
+from devices.nullmodem import NullModem
 from devices.scara.adapter import ClearCoreScara
 from devices.scara.kinematics import ScaraKinematics
 from devices.scara.sim_controller import SimulatedClearCore
 from devices.scara.sim_robot import SimulatedScara
-from devices.sim.nullmodem import NullModem
 
 HOME = ScaraKinematics().home_joints()          # (0, pi/2, 0): where homing leaves the arm
 

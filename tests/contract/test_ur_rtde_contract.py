@@ -12,7 +12,7 @@ from io_contract import IOContract, IOHarness
 from link_contract import LinkHarness, LinkLossContract
 from robot_contract import RobotContract, RobotHarness
 
-from devices.geometry import Pose
+from algo.geometry import Pose
 from devices.ur.adapter import URRobot, URSettings
 from devices.ur.emulator import URControllerEmulator
 

@@ -10,9 +10,9 @@ from io_contract import IOContract, IOHarness
 from link_contract import LinkHarness, LinkLossContract
 from robot_contract import RobotContract, RobotHarness
 
+from algo.geometry import Pose
 from cell.clock import SimClock
-from devices.geometry import Pose
-from devices.sim.ur5 import SimUR5
+from devices.ur.sim import SimUR5
 
 HOME = (0.2, -1.7, 1.9, -1.8, -1.57, 0.3)
 

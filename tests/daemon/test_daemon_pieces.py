@@ -30,7 +30,7 @@ from cell.daemon.token import load_or_create_token, read_token, token_matches
 from cell.errors import CellError
 from cell.lifecycle import CommandRefused, PackMLState
 from devices.base import DeviceFault
-from devices.sim.ur5 import SimUR5
+from devices.ur.sim import SimUR5
 
 S = PackMLState
 

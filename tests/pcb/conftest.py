@@ -9,13 +9,13 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from algo.geometry import Pose
 from algo.vision import laser
+from catalog.boards import BoardLayout
 from cell.clock import SimClock
-from devices.boards import BoardLayout
-from devices.geometry import Pose
-from devices.sim.pcb import PcbWorld
-from devices.sim.pcb_demo import demo_board
-from devices.sim.pcb_render import plain_panel
+from worlds.pcb.demo import demo_board
+from worlds.pcb.render import plain_panel
+from worlds.pcb.world import PcbWorld
 
 CAL_DEPTHS = [200.0, 225.0, 250.0, 275.0, 300.0, 325.0, 350.0, 375.0, 400.0]
 DEPTH_EXPOSURE = 0.5

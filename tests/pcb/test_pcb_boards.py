@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from devices.boards import (
+from catalog.boards import (
     BoardComponent,
     BoardFileError,
     load_board_file,

@@ -9,9 +9,9 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from algo.geometry import Pose
 from algo.vision import ibvs, smd, tracking
-from devices.geometry import Pose
-from devices.sim.pcb import PcbWorld
+from worlds.pcb.world import PcbWorld
 
 
 def _intrinsics(world: PcbWorld) -> ibvs.CameraIntrinsics:

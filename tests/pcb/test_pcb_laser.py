@@ -12,11 +12,11 @@ import cv2
 import numpy as np
 import pytest
 
+from algo.geometry import Pose
 from algo.vision import laser
-from devices.geometry import Pose
 from devices.params import ConfigError
-from devices.sim.pcb import PcbWorld
-from devices.sim.pcb_render import MATERIAL_INDEX
+from worlds.pcb.render import MATERIAL_INDEX
+from worlds.pcb.world import PcbWorld
 
 
 def _pose_with_spot_on(world: PcbWorld, material: str, depth: float, seed: int) -> Pose:

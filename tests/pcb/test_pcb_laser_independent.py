@@ -1,4 +1,4 @@
-"""Laser depth on the second image model (devices/sim/camera_model, issue 19): its own board with
+"""Laser depth on the second image model (worlds/imaging/camera_model, issue 19): its own board with
 mask, pads and silkscreen, lasers that are not mirror images, a rolled camera, speckle and MJPEG.
 Calibrated on a plain panel as the station is, then measured on the textured board."""
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from algo.vision import laser
-from devices.sim.camera_model import board_art, laser_image
+from worlds.imaging.camera_model import board_art, laser_image
 
 Rig = tuple[laser_image.LaserRig, laser.LaserCalibration, np.random.Generator]
 CAL_DEPTHS = [200.0, 250.0, 300.0, 350.0, 400.0]

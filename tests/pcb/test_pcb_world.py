@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from algo.geometry import Pose
 from algo.vision import ibvs, smd
 from cell.clock import SimClock
-from devices.geometry import Pose
 from devices.params import ConfigError, TomlSource
-from devices.sim.pcb import PcbWorld, PcbWorldConfig
-from devices.sim.pcb_demo import demo_board
-from devices.sim.pcb_thermal import HotAirSpec, JointState, SolderSpec, jet_efficiency, relax
+from worlds.pcb.demo import demo_board
+from worlds.pcb.thermal import HotAirSpec, JointState, SolderSpec, jet_efficiency, relax
+from worlds.pcb.world import PcbWorld, PcbWorldConfig
 
 
 def _run(world: PcbWorld, clock: SimClock, seconds: float) -> None:
@@ -193,7 +193,7 @@ def test_depth_truth_and_nominal_positions(new_world: Callable[..., PcbWorld]) -
 
 def test_simulated_devices_implement_the_interfaces(cell: tuple[PcbWorld, SimClock]) -> None:
     from devices.interfaces import Camera, DigitalIO, VacuumGripper
-    from devices.sim.pcb_devices import SimPcbCamera, SimPcbToolIO, SimPcbVacuum
+    from worlds.pcb.devices import SimPcbCamera, SimPcbToolIO, SimPcbVacuum
 
     world, clock = cell
     camera, io, vacuum = SimPcbCamera("flange_camera", world), SimPcbToolIO("tool_io", world), \
@@ -221,8 +221,8 @@ def test_simulated_devices_implement_the_interfaces(cell: tuple[PcbWorld, SimClo
 
 def test_world_factory_reads_the_board_file_and_builds_devices(tmp_path: Path) -> None:
     from devices.factory import BuildContext, WorldContext
-    from devices.sim.pcb import build_world
-    from devices.sim.pcb_devices import SimPcbCamera, SimPcbToolIO, SimPcbVacuum
+    from worlds.pcb.devices import SimPcbCamera, SimPcbToolIO, SimPcbVacuum
+    from worlds.pcb.world import build_world
 
     folder = tmp_path
     (folder / "board.csv").write_text("ref,x_mm,y_mm,size_x_mm,size_y_mm,package\nU9,20,15,4.9,3.9,SOIC-8\n")

@@ -18,7 +18,7 @@ from cell.tree.node import Node
 from cell.tree.registry import NodeRegistry
 from cell.tree.status import RUNNING, TickResult
 from cell.tree.tree import Tree
-from devices.sim.pcb import PcbWorld
+from worlds.pcb.world import PcbWorld
 
 ROOT = Path(__file__).resolve().parents[2]
 TREES = ROOT / "trees"

@@ -11,7 +11,7 @@ import pytest
 from pcb_station_kit import SMALL_BOARD, PcbStation, tree_xml
 
 from cell.tree.status import FAILURE, RUNNING, SUCCESS
-from devices.sim.pcb import PcbWorld
+from worlds.pcb.world import PcbWorld
 
 # A SOIC well away from the board's holes and fiducials (dark blobs the body finder would take), and
 # an LED the job leaves alone.

@@ -13,7 +13,7 @@ from cell.records import PartRecord, PartRecords
 from cell.station.config import shipped_trees_dir
 from cell.station.runtime import Station, StationOptions
 from cell.tree.status import RUNNING, TickResult
-from devices.sim.qc_world import QCCellWorld
+from worlds.qc.world import QCCellWorld
 
 
 @dataclass

@@ -9,7 +9,7 @@ import pytest
 from qc_kit import all_done, open_cell
 
 from cell.tree.status import RUNNING
-from devices.sim.qc_places import REJECT_BIN, STORAGE_PREFIX
+from worlds.qc.places import REJECT_BIN, STORAGE_PREFIX
 
 
 def test_good_parts_of_every_type_go_to_storage_in_slot_order(tmp_path: Path) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from qc_kit import all_done, open_cell
 
-from devices.sim.qc_places import REJECT_BIN
+from worlds.qc.places import REJECT_BIN
 
 CASES = [
     ("disc", "dimension", {"width_out_of_tolerance", "height_out_of_tolerance"}),

@@ -8,7 +8,7 @@ from pathlib import Path
 from qc_kit import Cell, all_done, mid_move, open_cell
 
 from cell.tree.status import FAILURE, RUNNING
-from devices.sim.qc_places import DROPPED, GRIPPER, REJECT_BIN
+from worlds.qc.places import DROPPED, GRIPPER, REJECT_BIN
 
 
 def coast(cell: Cell, seconds: float) -> None:

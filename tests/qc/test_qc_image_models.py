@@ -9,7 +9,7 @@ import pytest
 from qc_kit import all_done, open_cell
 
 from cell.tree.status import RUNNING
-from devices.sim.camera_model import parts_image
+from worlds.imaging.camera_model import parts_image
 
 
 @pytest.mark.parametrize("model", ["own", "independent"])

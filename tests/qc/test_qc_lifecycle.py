@@ -21,8 +21,8 @@ from cell.records import PartRecords
 from cell.station.runtime import Station, StationOptions
 from cell.tree.document import load_document
 from cell.tree.status import RUNNING
-from devices.sim.qc_places import GRIPPER, storage_place
-from devices.sim.qc_world import QCCellWorld
+from worlds.qc.places import GRIPPER, storage_place
+from worlds.qc.world import QCCellWorld
 
 S = PackMLState
 

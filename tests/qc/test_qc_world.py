@@ -13,15 +13,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from algo.calibration.files import load_homography
+from algo.geometry import Pose
+from catalog.grip import default_grip, seal_clearance
+from catalog.parts import Catalog
 from cell.station.config import shipped_trees_dir
 from cell.station.runtime import Station, StationOptions
-from devices.geometry import Pose
-from devices.grip import default_grip, seal_clearance
-from devices.parts import Catalog
-from devices.sim.qc_parts import DEFECTS, GripRule, PartMaker, judge_truth
-from devices.sim.qc_places import FEEDER, GRIPPER, Places, SimPart
-from devices.sim.qc_world import QCCellWorld
-from devices.sim.render import PlacedPart
+from worlds.imaging.render import PlacedPart
+from worlds.qc.parts import DEFECTS, GripRule, PartMaker, judge_truth
+from worlds.qc.places import FEEDER, GRIPPER, Places, SimPart
+from worlds.qc.world import QCCellWorld
 
 CATALOG = Catalog.load(shipped_trees_dir() / "qc_parts.toml")
 GRIP = GripRule(cup_diameter_mm=10.0, margin_mm=1.5)
@@ -141,7 +141,7 @@ def test_every_target_of_the_station_is_reachable_on_the_paths_it_uses(world: QC
             for yaw in np.linspace(-math.pi, math.pi, 9):
                 c, s = math.cos(yaw), math.sin(yaw)
                 r = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.diag([1.0, -1.0, -1.0])
-                from devices.geometry import matrix_to_rotvec
+                from algo.geometry import matrix_to_rotvec
 
                 pick = Pose(430.0 + dx, -330.0 + dy, 3.0, *matrix_to_rotvec(r))
                 above = pick.moved(dz=60.0)

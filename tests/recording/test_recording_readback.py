@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from recording_kit import make_station, run_recorded, statuses, verify
 
+from algo.geometry import Pose
 from cell.recording import Recorder
 from cell.recording.readback import Segment, node_statuses, read_segment
 from cell.station.runtime import Station
-from devices.geometry import Pose
 
 TICKS = 700
 CHOSEN = (1, 137, 250, 402, 611)

@@ -8,9 +8,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from devices.base import OpStatus
+from devices.nullmodem import NullModem
 from devices.scara.adapter import ClearCoreScara
 from devices.scara.sim_controller import LineFaults, SimulatedClearCore
-from devices.sim.nullmodem import NullModem
 
 
 @dataclass

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from devices.geometry import Pose
+from algo.geometry import Pose
 from devices.params import ConfigError, TomlSource
 from devices.scara.kinematics import ScaraConfig, ScaraKinematics, UnreachableError, wrap_angle
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 from scara_link_helpers import Link, close_link, open_link, wait_done, wait_for
 
+from algo.geometry import Pose
 from devices.base import DeviceFault
 from devices.factory import BuildContext
-from devices.geometry import Pose
 from devices.params import ConfigError, TomlSource
 from devices.scara.adapter import ClearCoreScara, build
 from devices.scara.kinematics import ScaraKinematics

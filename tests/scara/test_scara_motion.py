@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from algo.geometry import Pose
 from cell.clock import SimClock
 from devices.base import Steppable
-from devices.geometry import Pose
 from devices.interfaces import DigitalIO, Robot
 from devices.scara.kinematics import ScaraKinematics
 from devices.scara.motion import MoveRefused, ScaraMotion

@@ -15,7 +15,7 @@ from cell.station.runtime import Station, StationOptions
 from cell.tree.registry import NodeRegistry
 from cell.tree.status import TickResult
 from devices.factory import WorldContext
-from devices.sim.scara_cell import ScaraCellWorld
+from worlds.scara.world import ScaraCellWorld
 
 TREES = Path(__file__).resolve().parents[2] / "trees"
 SHIPPED = TREES / "scara_pick_place.toml"

@@ -13,7 +13,7 @@ from scara_station_kit import run, station, station_copy
 
 from cell.errors import SourceErrors
 from cell.tree.status import FAILURE
-from devices.sim.scara_cell import ScaraCellWorld
+from worlds.scara.world import ScaraCellWorld
 
 # A cylinder drops in when it is within the clearance (1 mm) of the hole's centre; the station is
 # held to a fifth of that on every axis, and to a tenth of the paper's mean on average.

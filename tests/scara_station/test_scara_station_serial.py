@@ -8,7 +8,7 @@ from pathlib import Path
 from scara_station_kit import run, station, station_copy
 
 from devices.scara.adapter import ClearCoreScara
-from devices.sim.scara_cell import ScaraCellWorld
+from worlds.scara.world import ScaraCellWorld
 
 # Faster axes and ramps than the shipped station, so two placements take seconds of wall time; the
 # serial path and the controller's firmware are the same.

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from scara_station_kit import station_copy, world_of
 
+from algo.geometry import Pose
 from cell.clock import SimClock
 from devices.base import OpStatus
 from devices.factory import BuildContext
-from devices.geometry import Pose
 from devices.params import ConfigError, Params
 from devices.scara.sim_robot import SimulatedScara
-from devices.sim.scara_cell import ScaraCellWorld
-from devices.sim.vacuum import SimVacuumGripper
+from devices.vacuum.sim import SimVacuumGripper
+from worlds.scara.world import ScaraCellWorld
 
 CLEAR = [1.9, 1.0, 120.0]          # the station's joint position out of the camera's view
 

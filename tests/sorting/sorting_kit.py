@@ -17,7 +17,7 @@ from cell.tree.node import TreeContext
 from cell.tree.registry import NodeRegistry
 from cell.tree.status import RUNNING, TickResult
 from cell.tree.tree import Tree
-from devices.sorting.world import SortingLineWorld
+from worlds.sorting.world import SortingLineWorld
 
 ROOT = Path(__file__).resolve().parents[2]
 STATION = ROOT / "trees" / "sorting_line.toml"

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from devices.geometry import Pose
+from algo.geometry import Pose
 from devices.sorting.kinematics import ArmGeometry, ParallelArmKinematics, ReachError
 
 ARM = ParallelArmKinematics()

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from sorting_kit import STATION, station_config
 
+from algo.geometry import Pose
 from algo.vision.stereo import StereoRig
-from devices.geometry import Pose
 from devices.params import ConfigError, TomlSource
-from devices.sim.stereo_render import paper_rig
 from devices.sorting.kinematics import ParallelArmKinematics
 from devices.sorting.layout import LineLayout
-from devices.sorting.sim_config import SortingSimConfig
+from worlds.imaging.stereo import paper_rig
+from worlds.sorting.config import SortingSimConfig
 
 
 def test_each_drop_pose_is_on_its_belt_and_each_over_joint_is_above_it() -> None:

@@ -12,19 +12,19 @@ import numpy as np
 import pytest
 from sorting_kit import skill_tree, station_config, tick_until_done
 
+from algo.geometry import Pose
 from cell.alarms import AlarmLog
 from cell.clock import SimClock
 from cell.station.config import load_station_config
 from cell.tree.node import NodeError
 from cell.tree.status import FAILURE, SUCCESS
-from devices.geometry import Pose
 from devices.modbus.master import BusSettings, SlaveArmBus
 from devices.modbus.sim_slaves import SimSlaveLine
-from devices.sim.stereo_render import Optics, PinholeCamera, Scene, SceneMarker, SceneObject, SimStereoCamera, paper_rig
 from devices.sorting.kinematics import ParallelArmKinematics
 from devices.sorting.layout import LineLayout
-from devices.sorting.objects import load_kinds
 from skills.sorting.classify import parse_accept
+from worlds.imaging.stereo import Optics, PinholeCamera, Scene, SceneMarker, SceneObject, SimStereoCamera, paper_rig
+from worlds.sorting.objects import load_kinds
 
 UNITS = {"conveyor_1": 1, "conveyor_2": 2, "conveyor_3": 3}
 

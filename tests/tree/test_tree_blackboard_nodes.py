@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from treekit import load, run, wrap
 
+from algo.geometry import Pose
 from cell.tree.node import NodeError
-from devices.geometry import Pose
 
 
 def test_literal_is_text_unless_another_port_types_the_entry(tmp_path: Path) -> None:

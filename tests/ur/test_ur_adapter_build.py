@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from algo.geometry import Pose
 from cell.clock import WallClock
 from devices.factory import BuildContext
-from devices.geometry import Pose
 from devices.interfaces import DigitalIO, Robot
 from devices.params import ConfigError, TomlSource
 from devices.ur.adapter import URRobot, build

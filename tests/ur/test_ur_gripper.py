@@ -13,9 +13,9 @@ from devices.base import Device, DeviceFault
 from devices.factory import BuildContext
 from devices.gripper import IOVacuumGripper, build
 from devices.params import Params, TomlSource
-from devices.sim.ur5 import SimUR5
 from devices.ur.adapter import URRobot
 from devices.ur.emulator import URControllerEmulator
+from devices.ur.sim import SimUR5
 
 
 def sim_io() -> SimUR5:

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from devices.geometry import Pose
+from algo.geometry import Pose
 from devices.ur.kinematics import URKinematics, pose_error, rotation_between
 
 angles = st.floats(min_value=-math.pi, max_value=math.pi, allow_nan=False)

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from devices.geometry import Pose
-from devices.sim.motion import Braking, JointMotion, LinearMotion, LinearPath, Trapezoid
+from algo.geometry import Pose
+from devices.motion import Braking, JointMotion, LinearMotion, LinearPath, Trapezoid
 
 positive = st.floats(min_value=1e-3, max_value=1e4, allow_nan=False)
 

@@ -7,12 +7,12 @@ import math
 
 import pytest
 
+from algo.geometry import Pose
 from cell.clock import SimClock
 from devices.base import OpStatus, Steppable
-from devices.geometry import Pose
 from devices.interfaces import DigitalIO, Robot
-from devices.sim.ur5 import SimUR5
 from devices.ur.kinematics import rotation_between
+from devices.ur.sim import SimUR5
 
 HOME = (0.2, -1.7, 1.9, -1.8, -1.57, 0.3)
 

@@ -12,7 +12,7 @@ from typing import Any
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from devices.geometry import Pose
+from algo.geometry import Pose
 from devices.ur.adapter import URRobot
 from devices.ur.emulator import URControllerEmulator
 from devices.ur.link import WorkerLink

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from algo.geometry import rotvec_to_matrix
 from algo.vision.stereo import (
     StereoRig,
     camera_point,
@@ -23,9 +24,8 @@ from algo.vision.stereo import (
     object_mask,
     to_robot,
 )
-from devices.geometry import rotvec_to_matrix
 from devices.params import ConfigError, TomlSource
-from devices.sim.stereo_render import (
+from worlds.imaging.stereo import (
     PinholeCamera,
     Scene,
     SceneObject,

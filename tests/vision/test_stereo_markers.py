@@ -24,7 +24,7 @@ from algo.vision.markers import (
     triangulate,
     undistort_pixels,
 )
-from devices.sim.stereo_render import PinholeCamera, Scene, SceneMarker, SceneObject, outline, render_stereo
+from worlds.imaging.stereo import PinholeCamera, Scene, SceneMarker, SceneObject, outline, render_stereo
 
 MARGIN_MM = 1.0
 

@@ -9,7 +9,7 @@ import pytest
 
 from cell.clock import SimClock
 from devices.interfaces import Camera
-from devices.sim.stereo_render import (
+from worlds.imaging.stereo import (
     PAPER_BASELINE_MM,
     PAPER_SIZE,
     Scene,

@@ -16,7 +16,7 @@ import pytest
 from algo.vision.shape_class import Catalog, measure_shape
 from algo.vision.stereo import StereoRig, locate_objects, mm_per_px, object_blobs, object_mask
 from devices.params import ConfigError, TomlSource
-from devices.sim.stereo_render import (
+from worlds.imaging.stereo import (
     Optics,
     Scene,
     SceneObject,

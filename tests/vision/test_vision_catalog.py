@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from catalog.parts import Catalog, HoleSpec, PartGeometry
 from devices.params import ConfigError, ConfigErrors
-from devices.parts import Catalog, HoleSpec, PartGeometry
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -1,4 +1,4 @@
-"""The part vision on the second image model (devices/sim/camera_model, issue 19): rounded corners,
+"""The part vision on the second image model (worlds/imaging/camera_model, issue 19): rounded corners,
 defocus, cos^4 vignetting, woven tables, Poisson noise. Margins as in the own-model tests."""
 
 from __future__ import annotations
@@ -21,16 +21,16 @@ from vision_scenes import (
     measure_frame,
 )
 
+from algo import polygon
 from algo.vision import flipped
 from algo.vision import measure as vm
 from algo.vision.locate import locate
 from algo.vision.plane import ImagePlane
 from algo.vision.segment import flatten_background
-from devices import polygon
-from devices.parts import Catalog, HoleSpec, PartGeometry
-from devices.sim.camera_model.outline import rounded
-from devices.sim.camera_model.parts_image import coverage
-from devices.sim.render import CameraView, Lighting, Optics
+from catalog.parts import Catalog, HoleSpec, PartGeometry
+from worlds.imaging.camera_model.outline import rounded
+from worlds.imaging.camera_model.parts_image import coverage
+from worlds.imaging.render import CameraView, Lighting, Optics
 
 CAT = catalog()
 DIM_MARGIN_MM = 0.02            # four times the 0.005 mm target

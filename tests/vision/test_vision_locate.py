@@ -10,8 +10,8 @@ from vision_scenes import BRIGHT_ON_DARK, DARK_ON_BRIGHT, angle_error, catalog, 
 
 from algo.vision.locate import locate
 from algo.vision.plane import ImagePlane
-from devices.parts import PartGeometry
-from devices.sim.render import CameraView, Lighting, Optics, PlacedPart, render
+from catalog.parts import PartGeometry
+from worlds.imaging.render import CameraView, Lighting, Optics, PlacedPart, render
 
 CAT = catalog()
 # Ten times the targets (0.03 mm, 0.05 deg) and still far below what a pick needs.

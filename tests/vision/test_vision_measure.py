@@ -10,8 +10,8 @@ from vision_scenes import BRIGHT_ON_DARK, DARK_ON_BRIGHT, catalog, fixed_plane, 
 
 from algo.vision import measure as vm
 from algo.vision.plane import ImagePlane
-from devices.parts import HoleSpec, PartGeometry
-from devices.sim.render import CameraView, Lighting, Optics, PlacedPart, render
+from catalog.parts import HoleSpec, PartGeometry
+from worlds.imaging.render import CameraView, Lighting, Optics, PlacedPart, render
 
 CAT = catalog()
 PLANE = fixed_plane()

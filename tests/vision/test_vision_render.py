@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from vision_scenes import catalog
 
-from devices import polygon
-from devices.sim.render import FLANGE_FOCAL_PX, CameraView, Lighting, Optics, PlacedPart, coverage, render
+from algo import polygon
+from worlds.imaging.render import FLANGE_FOCAL_PX, CameraView, Lighting, Optics, PlacedPart, coverage, render
 
 CAT = catalog()
 

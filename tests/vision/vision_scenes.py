@@ -8,9 +8,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from algo.vision.plane import ImagePlane
-from devices.parts import Catalog, PartGeometry
-from devices.sim.camera_model import parts_image
-from devices.sim.render import FLANGE_WORKING_HEIGHT_MM, CameraView, Lighting, Optics, PlacedPart, render
+from catalog.parts import Catalog, PartGeometry
+from worlds.imaging.camera_model import parts_image
+from worlds.imaging.render import FLANGE_WORKING_HEIGHT_MM, CameraView, Lighting, Optics, PlacedPart, render
 
 RENDERERS = {"own": render, "independent": parts_image.render}
 

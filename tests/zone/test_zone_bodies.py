@@ -9,15 +9,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from algo.geometry import Pose
 from cell.clock import SimClock
 from cell.errors import ConfigError
 from devices.collision.arms import ScaraBody, UR5Body, body_for, read_arm_volumes
 from devices.collision.shapes import BoxVolume
-from devices.geometry import Pose
 from devices.params import TomlSource
 from devices.scara.kinematics import ScaraKinematics
-from devices.sim.ur5 import SimUR5
 from devices.ur.kinematics import URKinematics
+from devices.ur.sim import SimUR5
 from skills.zone.config import read_zones
 from skills.zone.guard import GuardedRobotIO, guard
 from skills.zone.protocol import ZoneState
@@ -192,7 +192,7 @@ def test_the_guard_lets_the_arm_in_while_the_zone_is_held_and_out_when_it_is_not
 
 
 def test_a_gantry_is_its_tool() -> None:
-    from devices.sim.cartesian import SimCartesianRobot
+    from devices.cartesian.sim import SimCartesianRobot
 
     clock = SimClock(0.02)
     gantry = SimCartesianRobot(clock, name="robot", limits=((-2000.0, 2000.0),) * 3, start=Pose(450.0, -300.0, 50.0))

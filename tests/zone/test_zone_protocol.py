@@ -15,7 +15,6 @@ from zone_harness import UR_SIGNALS
 from cell.clock import SimClock
 from devices.base import DeviceFault, OpStatus
 from devices.interfaces import DigitalIO
-from devices.sim.wiring import WiredIO, Wiring
 from skills.zone.protocol import (
     ArbiterState,
     ZoneArbiter,
@@ -27,6 +26,7 @@ from skills.zone.protocol import (
     ZoneTiming,
     ZoneTransition,
 )
+from worlds.common.wiring import WiredIO, Wiring
 
 S = ZoneState
 SIG = ZoneSignals(request_out="digital_out0", grant_in="digital_in0", clear_out="digital_out2",

@@ -10,7 +10,7 @@ from zone_harness import UR_SIGNALS
 
 from cell.clock import SimClock
 from devices.interfaces import DigitalIO
-from devices.sim.wiring import WiredIO, Wiring
+from worlds.common.wiring import WiredIO, Wiring
 
 
 def _pair(delay_s: float = 0.0, jitter_s: float = 0.0, seed: int = 1) -> tuple[SimClock, Wiring, WiredIO, WiredIO]:

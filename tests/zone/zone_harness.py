@@ -15,8 +15,8 @@ import numpy as np
 
 from cell.clock import SimClock
 from devices.interfaces import Direction
-from devices.sim.wiring import WiredIO, Wiring
 from skills.zone.protocol import ArbiterState, ZonePeer, ZoneSignals, ZoneState, ZoneTiming, ZoneTransition
+from worlds.common.wiring import WiredIO, Wiring
 
 SIGNALS = ZoneSignals(request_out="digital_out0", grant_in="digital_in0", clear_out="digital_out2",
                       peer_clear_in="digital_in3", peer_request_in="digital_in4", peer_grant_out="digital_out4")

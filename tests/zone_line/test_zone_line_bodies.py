@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_zone_line_qc import QCLine
 
-from devices.sim.ur5 import SimUR5
+from devices.ur.sim import SimUR5
 
 # The UR5's IK of 760;-330;200 pointing down: the tool beyond the zone's far side, elbow and forearm in it.
 REACHING = [2.59983, -0.64563, 0.80586, -1.73103, -1.57079, -0.54177]

@@ -26,11 +26,11 @@ from cell.station.config import StationConfig, shipped_trees_dir
 from cell.station.line import Line, LineOptions, load_line_config
 from cell.tree.document import load_document
 from cell.tree.status import RUNNING
-from devices.sim.qc_world import QCCellWorld
-from devices.sim.zone_line import ZoneLineWorld
 from skills.targets import StationTargets
 from skills.zone.protocol import ZoneState
 from skills.zone.service import ZoneService, ZoneSide
+from worlds.line.world import ZoneLineWorld
+from worlds.qc.world import QCCellWorld
 
 S = PackMLState
 Z = ZoneState

@@ -17,9 +17,9 @@ from zone_line_kit import LineHarness
 from cell.station.config import shipped_trees_dir
 from cell.station.line import Line, LineOptions
 from cell.tree.status import RUNNING, status_name
-from devices.sim.zone_line import ZoneLineWorld
 from skills.zone.protocol import ZoneRequester, ZoneState
 from skills.zone.service import ZoneService, ZoneSide
+from worlds.line.world import ZoneLineWorld
 
 S = ZoneState
 

@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 from zone_line_kit import LineHarness, station_variant, tree_xml
 
+from algo.geometry import Pose
 from devices.base import OpStatus
-from devices.geometry import Pose
-from devices.sim.zone_line import RobotOnWires
 from skills.zone.guard import GuardedRobot
 from skills.zone.protocol import ZoneState
+from worlds.line.world import RobotOnWires
 
 S = ZoneState
 INSIDE_POSE = "450;-300;150;0;0;0"     # above the slot, in the zone

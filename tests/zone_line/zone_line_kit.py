@@ -26,9 +26,9 @@ from cell.station.runtime import Station
 from cell.tree.registry import NodeRegistry
 from cell.tree.status import FAILURE, RUNNING, SUCCESS, status_name
 from cell.tree.tree import Tree
-from devices.sim.zone_line import ZoneLineWorld
 from skills.zone.protocol import ArbiterState, ZoneRequester, ZoneState, ZoneTransition
 from skills.zone.service import ZoneService, ZoneSide
+from worlds.line.world import ZoneLineWorld
 
 STATIONS = Path(__file__).parent / "stations"
 # The inputs the zone's six wires reach (REQ, GNT, CLR from the UR5, then from the SCARA), the AMR's two.

@@ -28,9 +28,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from algo.geometry import Pose
 from devices.base import OpStatus
-from devices.geometry import Pose
-from devices.sim.motion import LinearMotion
+from devices.motion import LinearMotion
 from devices.ur.kinematics import matrix_to_pose
 
 if TYPE_CHECKING:

@@ -2,7 +2,7 @@
 
 One `ControllerModel` is shared by every protocol session of an emulator. Its `tick()` is the
 controller's real-time cycle (125 Hz on a CB3, 500 Hz on an e-Series): it runs one ``sync()`` of the
-control script, steps the simulated UR5 (`devices.sim.ur5.SimUR5`) on the emulator's own monotonic
+control script, steps the simulated UR5 (`devices.ur.sim.SimUR5`) on the emulator's own monotonic
 clock and takes a `Snapshot` every output stream packs from. Protocol sessions and fault
 injection from other threads go through the model's lock.
 """
@@ -18,8 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from devices.geometry import Pose
-from devices.sim.ur5 import UR5_HOME, SimUR5
+from algo.geometry import Pose
 from devices.ur.emulator.control_script import ControlScript, register_offset
 from devices.ur.modes import (
     ROBOT_MODE,
@@ -29,6 +28,7 @@ from devices.ur.modes import (
     SAFETY_MODE,
     safety_status_bits,
 )
+from devices.ur.sim import UR5_HOME, SimUR5
 
 # Joint modes (RTDE guide): 253 running, 239 power off.
 JOINT_RUNNING = 253

@@ -22,11 +22,11 @@ from collections.abc import Callable, Coroutine, Sequence
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
-from devices.geometry import Pose
-from devices.sim.ur5 import UR5_HOME
+from algo.geometry import Pose
 from devices.ur.emulator import dashboard, script_port
 from devices.ur.emulator.controller import ControllerModel
 from devices.ur.emulator.rtde_session import RTDESession
+from devices.ur.sim import UR5_HOME
 
 T = TypeVar("T")
 

@@ -1,0 +1,1 @@
+"""Mobile robots (AMR), ``kind = "amr"``: simulated only until a real adapter exists."""

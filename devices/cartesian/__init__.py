@@ -1,0 +1,1 @@
+"""Cartesian (gantry) robots: the simulated gantry over `devices.sim_arm.SimArm`."""
