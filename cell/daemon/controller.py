@@ -35,6 +35,7 @@ import time
 import traceback
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future
 from typing import TYPE_CHECKING, Any
 
 from cell.alarms import Alarm, Event
@@ -76,6 +77,9 @@ RESTING_STATES = frozenset({S.Stopped, S.Idle, S.Held, S.Aborted})
 RESUMING_COMMANDS = frozenset({Command.Clear, Command.Reset, Command.Start, Command.Unhold, Command.Unsuspend})
 MOVING_CLASSES = frozenset({"abort", "stop", "hold"})
 SNAPSHOT_EVERY_S = 0.1
+# A snapshot whose only change is its clocks is published (a new version) at most this often.
+UNCHANGED_REFRESH_S = 1.0
+_CLOCK_KEYS = frozenset({"station_time", "tick", "published_monotonic", "version"})
 # Station events logged (and shown on the page) by default; skills' "info" events only with --verbose.
 _LOGGED_KINDS = frozenset({"state", "command", "reload", "part", "warning", "device"})
 
@@ -107,6 +111,7 @@ class StationController:
         self.reload: ReloadWatcher | None = None
         self._alarm_lock = threading.Lock()
         self._pending: list[Alarm] = []
+        self._answers: list[tuple[Future[Any], Any, BaseException | None]] = []
         self._this_tick: list[Alarm] = []
         self._last_warning: Event | None = None
         self._reported_errors: set[str] = set()
@@ -116,6 +121,11 @@ class StationController:
         self._dirty = True
         self._fresh_state = False
         self._next_snapshot = 0.0
+        self._version = 0
+        self._versioned_at = 0.0
+        # More of the status taken at the same tick boundary as the rest (the daemon's alarm lists,
+        # counters, OEE): each returns a dict merged into the snapshot, on the tick thread.
+        self.snapshot_parts: list[Callable[[], dict[str, Any]]] = []
         station.alarms.subscribe(self._on_alarm)
         station.events.subscribe(self._on_event)
         self.lifecycle.subscribe(self._on_state_change)
@@ -126,18 +136,31 @@ class StationController:
         with self._alarm_lock:
             self._this_tick.clear()
         self._last_warning = None
-        for request in self.requests.drain():
-            self._apply(request)
-        self._apply_new_version()
-        for role, outcome in self.reconnector.drain():
-            self._log(role, outcome, "device")
-        # Causes before consequences: the robot's alarm exists when the gripper's (built on it) is raised.
-        for change in sorted(self.health.poll(), key=lambda c: depth(c.role, self.built_on)):
-            self._on_health(change)
-        self._tick_state()
-        self._react()
-        self._drain_journal()
-        self._publish()
+        try:
+            for request in self.requests.drain():
+                self._apply(request)
+            self._apply_new_version()
+            for role, outcome in self.reconnector.drain():
+                self._log(role, outcome, "device")
+            # Causes before consequences: the robot's alarm exists when the gripper's (built on it) is raised.
+            for change in sorted(self.health.poll(), key=lambda c: depth(c.role, self.built_on)):
+                self._on_health(change)
+            self._tick_state()
+            self._react()
+            self._drain_journal()
+            self._publish()
+        finally:
+            # Answered once the snapshot of this tick is out: a client that reads the status after the
+            # answer to its command sees what the command did (never the state before it).
+            self._answer_requests()
+
+    def _answer_requests(self) -> None:
+        answers, self._answers = self._answers, []
+        for reply, result, error in answers:
+            if error is not None:
+                reply.set_exception(error)
+            else:
+                reply.set_result(result)
 
     def guard_tick_listeners(self) -> None:
         """Wrap the station's tick listeners (the recorder) so one that raises is an alarm, not a halt."""
@@ -388,8 +411,15 @@ class StationController:
                 or result is None else str(result)}
 
     # -- what other threads read -----------------------------------------------------------------------------
+    def add_snapshot_part(self, part: Callable[[], dict[str, Any]]) -> None:
+        """Take `part` (a dict merged into the snapshot, made on the tick thread) with every snapshot from
+        now on; a snapshot with it is published at once."""
+        self.snapshot_parts.append(part)
+        self._publish(force=True)
+
     def snapshot(self) -> dict[str, Any]:
-        """The tick thread's latest view (state, tree, devices, events), safe to read from any thread."""
+        """The tick thread's latest view (state, tree, devices, events and `snapshot_parts`), all taken at
+        one tick boundary, safe to read from any thread. Its ``version`` grows with every change."""
         with self._snapshot_lock:
             return dict(self._snapshot)
 
@@ -424,10 +454,10 @@ class StationController:
             if not isinstance(exc, CellError):
                 self._report_unexpected(f"request {request.kind}", exc)
             if request.reply is not None:
-                request.reply.set_exception(exc)
+                self._answers.append((request.reply, None, exc))
             return
         if request.reply is not None:
-            request.reply.set_result(result)
+            self._answers.append((request.reply, result, None))
 
     def _apply_new_version(self) -> None:
         if self.reload is None or self.lifecycle.state not in RESTING_STATES:
@@ -732,6 +762,7 @@ class StationController:
         now = time.monotonic()
         if not (force or self._dirty or now >= self._next_snapshot):
             return
+        changed = force or self._dirty
         self._dirty, self._fresh_state = self._fresh_state, False
         self._next_snapshot = now + SNAPSHOT_EVERY_S
         life = self.lifecycle
@@ -764,8 +795,24 @@ class StationController:
             "events": list(self._events),
             "world": self._world_summary(),
         }
+        for part in self.snapshot_parts:
+            try:
+                snapshot.update(part())
+            except Exception as exc:   # a status part that fails must not stop the tick
+                self._report_unexpected("a part of the status", exc)
+        previous = self._snapshot
+        if not changed and now - self._versioned_at < UNCHANGED_REFRESH_S and \
+                _without_clocks(snapshot) == _without_clocks(previous):
+            return   # only the clocks moved: readers keep the version they have (built once per change)
+        self._version += 1
+        self._versioned_at = now
+        snapshot["version"] = self._version
         with self._snapshot_lock:
             self._snapshot = snapshot
+
+
+def _without_clocks(snapshot: dict[str, Any]) -> dict[str, Any]:
+    return {key: value for key, value in snapshot.items() if key not in _CLOCK_KEYS}
 
 
 def _robots(station: Station) -> list[tuple[str, Robot]]:

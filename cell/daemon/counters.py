@@ -1,8 +1,11 @@
 """Part counters of this run and the last part, read from the part-record database for the status.
 
 The records are the truth a person can query later, so the counters come from them and not from a
-tally of our own. The status is read from HTTP threads, so this uses its own read-only connection
-(WAL lets it read while the tick thread writes) and answers from a cache at most half a second old.
+tally of our own. The daemon reads them on the tick thread when it publishes its status snapshot (so
+the counters and the state are of the same instant), through a read-only connection of its own (WAL
+lets it read while the records write). It queries again only when the database changed since the last
+read (SQLite's ``PRAGMA data_version`` changes when another connection commits), so an idle station
+costs one pragma per read.
 
 A finished part counts as accepted when its verdict is one of `ACCEPTED_VERDICTS` (any case), as
 rejected otherwise.
@@ -14,12 +17,10 @@ import contextlib
 import json
 import sqlite3
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
 ACCEPTED_VERDICTS = ("accept", "accepted", "ok", "pass", "good")
-_CACHE_S = 0.5
 _LAST_COLUMNS = ("id", "status", "part_type", "last_step", "location", "measurement", "verdict", "reasons",
                  "destination", "started_wall", "finished_wall")
 
@@ -33,9 +34,9 @@ class PartCounters:
         self._lock = threading.Lock()
         self._db: sqlite3.Connection | None = None
         self._cached: dict[str, Any] | None = None
-        self._cached_at = 0.0
-        self._finished: list[tuple[float, bool]] | None = None
-        self._finished_at = 0.0
+        self._cached_version: int | None = None
+        self._finished: list[tuple[float, bool]] = []
+        self._finished_version: int | None = None
         # Parts are appended, so this run's records are the rows after the last one at start: a rowid
         # range, not a scan of every part the station ever made (the table has no index on run_id).
         self._first_rowid = 0
@@ -52,18 +53,25 @@ class PartCounters:
                                        check_same_thread=False)
         return self._db
 
+    def _data_version(self) -> int | None:
+        try:
+            return int(self._connection().execute("PRAGMA data_version").fetchone()[0])
+        except sqlite3.Error:
+            return None   # no cache then: the query says what is wrong
+
     def read(self) -> dict[str, Any]:
-        """{"counters": {...}, "last_part": ..., "last_finished": ...}, at most half a second old."""
+        """{"counters": {...}, "last_part": ..., "last_finished": ...} as the database holds them now."""
         with self._lock:
-            now = time.monotonic()
-            if self._cached is not None and now - self._cached_at < _CACHE_S:
+            version = self._data_version()
+            if self._cached is not None and version is not None and version == self._cached_version:
                 return self._cached
             try:
                 result = self._query(self._connection())
             except sqlite3.Error as exc:
                 result = {"counters": {"error": f"part records: {exc}"}, "last_part": None,
                           "last_finished": None}
-            self._cached, self._cached_at = result, now
+                version = None
+            self._cached, self._cached_version = result, version
             return result
 
     def _query(self, db: sqlite3.Connection) -> dict[str, Any]:
@@ -84,18 +92,22 @@ class PartCounters:
     def finished(self) -> list[tuple[float, bool]]:
         """(finished station time, good) of every part this run finished, oldest first (for the OEE)."""
         with self._lock:
-            now = time.monotonic()
-            if self._finished is not None and now - self._finished_at < _CACHE_S:
+            version = self._data_version()
+            if version is not None and version == self._finished_version:
                 return self._finished
+            # Parts finish in station-time order: only those from the last one known on are new (the
+            # ones known at that same time are skipped: two parts may finish in one tick).
+            after = self._finished[-1][0] if self._finished else float("-inf")
+            known_at_after = sum(1 for at, _ in self._finished if at == after)
             try:
                 rows = self._connection().execute(
                     "SELECT finished_station, LOWER(COALESCE(verdict, '')) FROM parts WHERE rowid > ? AND "
-                    "run_id = ? AND status = 'done' AND finished_station IS NOT NULL ORDER BY finished_station",
-                    (self._first_rowid, self.run_id)).fetchall()
+                    "run_id = ? AND status = 'done' AND finished_station >= ? ORDER BY finished_station, rowid",
+                    (self._first_rowid, self.run_id, after)).fetchall()[known_at_after:]
             except sqlite3.Error:
-                return []   # read() reports the error with the counters
-            self._finished = [(float(at), verdict in ACCEPTED_VERDICTS) for at, verdict in rows]
-            self._finished_at = now
+                return self._finished   # read() reports the error with the counters
+            self._finished = [*self._finished, *((float(at), verdict in ACCEPTED_VERDICTS) for at, verdict in rows)]
+            self._finished_version = version
             return self._finished
 
     def _last(self, db: sqlite3.Connection, condition: str) -> dict[str, Any] | None:

@@ -4,7 +4,9 @@ Reading needs no token; everything that changes the cell needs ``Authorization: 
 JSON body (``Content-Type: application/json``):
 
 - ``GET /api/status``: state name and PackTags number, mode, allowed commands, the running tree and
-  its active node, counters, active alarms, last part, tick statistics, reload status;
+  its active node, counters, active alarms, last part, tick statistics, reload status: one snapshot of
+  one tick boundary, encoded once per version (`cell.daemon.status_body`), gzip-compressed for a
+  client that sends ``Accept-Encoding: gzip``;
 - ``GET /api/alarms``: active alarms and the recent history;
 - ``GET /api/events``: the status as a Server-Sent Events stream, pushed when it changes
   (`cell.daemon.status_stream`);
@@ -63,6 +65,7 @@ from aiohttp import web
 
 from cell.daemon.requests import BadRequest, NotFound, TickThreadBusy
 from cell.daemon.service_loop import ServiceLoop
+from cell.daemon.status_body import StatusBody
 from cell.daemon.status_stream import StatusStream
 from cell.daemon.token import token_matches
 from cell.errors import CellError
@@ -159,7 +162,7 @@ def _load_page() -> dict[str, bytes]:
     return {name: (page / name).read_bytes() for name, _ in set(_PAGE_FILES.values())}
 
 
-def _listen(host: str, port: int) -> socket.socket:
+def listen(host: str, port: int) -> socket.socket:
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     try:
         sock = socket.create_server((host, port), family=family, backlog=BACKLOG)
@@ -186,20 +189,23 @@ class ControlAPI:
     `start()` serves on the service loop's thread; `close()` ends every stream and stops it."""
 
     def __init__(self, backend: Backend, token: str, host: str = "127.0.0.1", port: int = 0, *,
-                 service_loop: ServiceLoop | None = None, engineer_token: str | None = None) -> None:
+                 service_loop: ServiceLoop | None = None, engineer_token: str | None = None,
+                 sock: socket.socket | None = None) -> None:
         self.backend = backend
         self.token = token
         self.engineer_token = engineer_token
         self.page = _load_page()
         self.host = host
         self.names = host_names(host)
-        self.sock = _listen(host, port)
+        # `sock`: a listening socket someone else bound (the daemon keeps it across restarts of this server).
+        self.sock = listen(host, port) if sock is None else sock
+        self.sock.setblocking(False)
         self.port = int(self.sock.getsockname()[1])
         self.service_loop = service_loop or ServiceLoop()
         self._own_loop = service_loop is None
         self._pool = ThreadPoolExecutor(BACKEND_THREADS, thread_name_prefix="cell-http")
         self.status_cache = StatusCache(lambda: self._in_pool(self._read_status))
-        self.stream = StatusStream(self.status_cache.payload)
+        self.stream = StatusStream(self.status_cache.get)
         self._runner: web.AppRunner | None = None
         self._server: asyncio.AbstractServer | None = None
 
@@ -307,15 +313,22 @@ class ControlAPI:
 
     async def _status(self, request: web.Request) -> web.Response:
         try:
-            _, body = await self.status_cache.get()
+            status = await self.status_cache.get()
         except Exception as exc:
             return self._refusal(request, exc)
-        return web.Response(body=body, content_type="application/json", headers=_JSON_HEADERS)
+        headers = {**_JSON_HEADERS, "Vary": "Accept-Encoding"}
+        if accepts_gzip(request.headers.get("Accept-Encoding")):
+            return web.Response(body=status.gzipped(), content_type="application/json",
+                                headers={**headers, "Content-Encoding": "gzip"})
+        return web.Response(body=status.body, content_type="application/json", headers=headers)
 
-    def _read_status(self) -> tuple[dict[str, Any], bytes]:
-        # On a pool thread: the backend may block, and encoding a large status is work the loop is spared.
-        payload = self.backend.status()
-        return payload, json.dumps(payload, default=str).encode()
+    def _read_status(self) -> StatusBody:
+        # On a pool thread: the backend may block, and encoding (and compressing) a large status is work
+        # the loop is spared. A backend that encodes its own (the daemon, once per version) is asked for that.
+        body_of = getattr(self.backend, "status_body", None)
+        status = body_of() if body_of is not None else StatusBody.of("", self.backend.status())
+        status.gzipped()
+        return status
 
     async def _alarms(self, request: web.Request) -> web.Response:
         return await self._guard(request, lambda: (HTTPStatus.OK, self.backend.alarms()))
@@ -465,21 +478,22 @@ class ControlAPI:
 
 class StatusCache:
     """One status read shared by every request that arrives while it is fresh (`STATUS_FRESH_S`) or being
-    read: 200 clients polling cost one backend read and one JSON encoding per tenth of a second, not 200.
-    `stale()` (after every command) makes the next request read anew, and a read already under way when
-    it was called is not handed to later requests either."""
+    read: 200 clients polling cost one backend read per tenth of a second, not 200 (and the daemon
+    encodes a body once per snapshot version, not per read). `stale()` (after every command) makes the
+    next request read anew, and a read already under way when it was called is not handed to later
+    requests either."""
 
-    def __init__(self, read: Callable[[], Awaitable[tuple[dict[str, Any], bytes]]]) -> None:
+    def __init__(self, read: Callable[[], Awaitable[StatusBody]]) -> None:
         self._read = read
         self._generation = 0
-        self._cached: tuple[int, float, tuple[dict[str, Any], bytes]] | None = None
-        self._pending: tuple[int, asyncio.Future[tuple[dict[str, Any], bytes]]] | None = None
+        self._cached: tuple[int, float, StatusBody] | None = None
+        self._pending: tuple[int, asyncio.Future[StatusBody]] | None = None
 
     def stale(self) -> None:
         self._generation += 1
         self._cached = None
 
-    async def get(self) -> tuple[dict[str, Any], bytes]:
+    async def get(self) -> StatusBody:
         loop = asyncio.get_running_loop()
         generation = self._generation
         if self._cached is not None:
@@ -493,14 +507,29 @@ class StatusCache:
             self._pending = (generation, future)
         return await asyncio.shield(self._pending[1])
 
-    async def payload(self) -> dict[str, Any]:
-        return (await self.get())[0]
-
-    async def _fill(self, generation: int, started: float) -> tuple[dict[str, Any], bytes]:
+    async def _fill(self, generation: int, started: float) -> StatusBody:
         value = await self._read()   # an error reaches every waiting request and is not kept
         if generation == self._generation:
             self._cached = (generation, started, value)
         return value
+
+
+def accepts_gzip(header: str | None) -> bool:
+    """True when an Accept-Encoding header (RFC 9110 12.5.3) accepts gzip: listed (or ``*``), q not 0."""
+    accepted: dict[str, bool] = {}
+    for item in (header or "").split(","):
+        name, _, params = item.strip().lower().partition(";")
+        quality = 1.0
+        for param in params.split(";"):
+            key, _, value = param.strip().partition("=")
+            if key == "q":
+                try:
+                    quality = float(value)
+                except ValueError:
+                    quality = 0.0
+        if name:
+            accepted[name.strip()] = quality > 0.0
+    return accepted.get("gzip", accepted.get("x-gzip", accepted.get("*", False)))
 
 
 def _parse(raw: bytes) -> dict[str, Any]:

@@ -35,6 +35,7 @@ from cell.daemon.reload import ReloadWatcher
 from cell.daemon.settings import DaemonSettings, read_daemon_settings
 from cell.daemon.shutdown import ShutdownSequence
 from cell.daemon.signal_names import read_signal_names
+from cell.daemon.status_body import StatusBodies, StatusBody
 from cell.daemon.systemd import SystemdNotifier
 from cell.daemon.tick_loop import FixedRateLoop
 from cell.daemon.token import ENGINEER_TOKEN_FILE, default_token_path, load_or_create_token
@@ -92,6 +93,9 @@ class Daemon:
         self.wall_origin = time.time()
         self.signal_names: dict[str, dict[str, str]] = {}
         self.frames: LastFrames | None = None
+        self.bodies: StatusBodies | None = None
+        self.api: HttpProcess | None = None
+        self._api_alarm: Any = None
 
     # -- running --------------------------------------------------------------------------------------
     def run(self) -> int:
@@ -128,7 +132,7 @@ class Daemon:
         engineer_token, _ = load_or_create_token(engineer_path)
         self.token_hint = (f"the operator token is in {token_path}, the engineer token in {engineer_path}, on "
                            "the daemon's computer")
-        api = HttpProcess(self, token, settings.host, settings.port, engineer_token=engineer_token)
+        self.api = api = HttpProcess(self, token, settings.host, settings.port, engineer_token=engineer_token)
         cleanup: list[tuple[str, Any]] = [("the control API", api.close)]
         try:
             clock = WallClock(1.0 / config.tick_hz)
@@ -155,6 +159,7 @@ class Daemon:
                                                              connect_timeout_s=opts.connect_timeout_s,
                                                              modes=modes, production=production)
             self.signal_names = read_signal_names(config, controller.io_roles)
+            self._watch_status(controller)
             station.connect(opts.connect_timeout_s)
             session.add_station(config.name, station, tick_results=False)
             recorder = session.recorders.get(config.name)
@@ -223,6 +228,7 @@ class Daemon:
                 self.plant.after_tick()
             except Exception as exc:
                 controller._report_unexpected("the plant interfaces", exc)
+        self._watch_api(controller)
         now = time.monotonic()
         self._last_tick = now
         self.notifier.watchdog(now)
@@ -232,6 +238,25 @@ class Daemon:
         if code is not None:
             self.exit_code = code
             loop.stop()
+
+    def _watch_api(self, controller: StationController) -> None:
+        """An info alarm while the control API's process is down (its supervisor restarts it), cleared
+        when it is back: the station runs on, and the operator page cannot say so itself."""
+        api = self.api
+        if api is None:
+            return
+        alarms = controller.station.alarms
+        if not api.up and self._api_alarm is None:
+            self._api_alarm = alarms.raise_alarm(
+                "control_api", f"the control API's process exited (code {api.last_exit}): restarting it; the "
+                "station runs on", code="api_down", alarm_class="info", detected_by="supervisor")
+        elif api.up and self._api_alarm is not None:
+            alarms.deactivate(self._api_alarm)
+            self._api_alarm = None
+            controller.station.events.log("daemon", f"the control API is back (restart {api.restarts})", "device")
+
+    def api_status(self) -> dict[str, Any] | None:
+        return self.api.status() if self.api is not None else None
 
     def _autostart_step(self, controller: StationController) -> None:
         state = controller.lifecycle.state
@@ -325,42 +350,65 @@ class Daemon:
         if self.watcher is not None:
             self.watcher.check_soon()   # from a signal handler: wake the watcher, never wait or lock
 
-    # -- the Backend the HTTP API serves (HTTP threads) -------------------------------------------------------
-    def status(self) -> dict[str, Any]:
+    # -- the status: one snapshot of one tick boundary ----------------------------------------------------------
+    def _watch_status(self, controller: StationController) -> None:
+        """Publish the alarm lists, counters, OEE and camera overlays with the controller's snapshot, so
+        that one status read is one instant: never an alarm from a tick whose state change is not in it."""
+        self.controller = controller
+        self.bodies = StatusBodies(controller.snapshot, self._status_of)
+        controller.add_snapshot_part(self._tick_parts)
+
+    def _tick_parts(self) -> dict[str, Any]:
+        """The parts of the status the tick changes besides the controller's own (on the tick thread)."""
         controller = self.controller
-        if controller is None:
-            return {"state": None, "starting": True}
-        snapshot = controller.snapshot()
+        assert controller is not None
         log_ = controller.station.alarms
-        alarms = [self._alarm_json(a) for a in log_.annunciated()]
-        shelved = [self._alarm_json(a) for a in log_.active() if a.shelved is not None and a.caused_by is None]
         first_out = log_.first_out()
         parts = self.counters.read() if self.counters is not None else {}
         figures = controller.production_figures(self.counters.finished() if self.counters is not None else [])
         return {
-            "station": controller.station.config.name,
+            "alarms": [self._alarm_json(a) for a in log_.annunciated()],
+            "shelved": [self._alarm_json(a) for a in log_.active() if a.shelved is not None and a.caused_by is None],
+            # PackML StopReason (TR88.00.02 PackTags Admin.StopReason): the first-out alarm of the stop.
+            "first_out": self._alarm_json(first_out) if first_out is not None else None,
+            "alarm_counts": log_.counts(self.wall_origin),
+            "alarm_history": [_history_entry(a) for a in log_.all()[-20:]],
+            "cameras": self.frames.summary() if self.frames is not None else {},
+            **(figures or {}),
+            **parts,
+        }
+
+    def _status_of(self, snapshot: dict[str, Any]) -> dict[str, Any]:
+        """The status of one snapshot, with what is the daemon's own rather than the tick's."""
+        return {
+            "station": self.controller.station.config.name if self.controller is not None else None,
             "sim": self.sim,
             "pid": os.getpid(),
             "url": self.url,
             "started_wall": self.started_wall,
             **snapshot,
-            "alarms": alarms,
-            "shelved": shelved,
-            # PackML StopReason (TR88.00.02 PackTags Admin.StopReason): the first-out alarm of the stop.
-            "first_out": self._alarm_json(first_out) if first_out is not None else None,
-            "alarm_counts": log_.counts(self.wall_origin),
-            "alarm_history": [_history_entry(a) for a in log_.all()[-20:]],
             "wall_origin": self.wall_origin,
             "signal_names": self.signal_names,
-            "cameras": self.frames.summary() if self.frames is not None else {},
-            **(figures or {}),
-            **parts,
             "ticks": self.loop.stats.summary() if self.loop is not None else None,
             "tick_age_s": round(time.monotonic() - self._last_tick, 3),
             "reload": self.watcher.status() if self.watcher is not None else None,
             "shutdown": self.shutdown.status() if self.shutdown is not None else None,
             "plant": self.plant.status() if self.plant is not None else None,
+            "control_api": self.api_status(),
         }
+
+    # -- the Backend the HTTP API serves (HTTP threads) -------------------------------------------------------
+    def status(self) -> dict[str, Any]:
+        controller = self.controller
+        if controller is None:
+            return {"state": None, "starting": True}
+        return self._status_of(controller.snapshot())
+
+    def status_body(self) -> StatusBody:
+        """The status encoded once per snapshot version (`cell.daemon.status_body`)."""
+        if self.bodies is None:
+            return StatusBody.of("starting", {"state": None, "starting": True})
+        return self.bodies.get()
 
     def alarms(self) -> dict[str, Any]:
         controller = self.controller

@@ -2,8 +2,9 @@
 
 The events (docs/daemon.md, "The live stream", is the contract the HMI builds on):
 
-- ``status``: the whole ``GET /api/status`` body as JSON. Sent at once to a new client, then whenever
-  one of `WATCHED` changes (looked at every `SAMPLE_S`), and at least every `REFRESH_S` so tick
+- ``status``: the whole ``GET /api/status`` body as JSON (the very bytes, `cell.daemon.status_body`).
+  Sent at once to a new client, then whenever one of `WATCHED` changes (looked at every `SAMPLE_S`), and
+  at least every `REFRESH_S` so tick
   statistics and ``tick_age_s`` stay fresh and a silent stream means a dead daemon;
 - ``bye``: ``{"reason": ...}`` when the daemon closes the stream (it is shutting down).
 
@@ -27,6 +28,8 @@ from typing import Any
 
 from aiohttp import web
 
+from cell.daemon.status_body import StatusBody
+
 log = logging.getLogger("cell.daemon")
 
 SAMPLE_S = 0.1        # how often the sampler looks for a change
@@ -35,18 +38,13 @@ QUEUE_SIZE = 16       # events a client may be behind before it is dropped
 MAX_CLIENTS = 64
 WRITE_TIMEOUT_S = 5.0
 RETRY_MS = 2000
-# What makes a status worth pushing now; the rest (tick statistics, clocks, poses) rides along.
-WATCHED = ("state", "state_number", "mode", "allowed", "causes", "alarms", "counters", "last_part",
-           "last_finished", "tree", "io", "reload", "shutdown", "devices", "events")
 
 
-def fingerprint(status: dict[str, Any]) -> str:
-    return json.dumps([status.get(key) for key in WATCHED], sort_keys=True, default=str)
-
-
-def sse(event: str, data: dict[str, Any], event_id: int) -> bytes:
-    """One Server-Sent Event (WHATWG HTML, "Server-sent events": id, event and one data line)."""
-    return f"id: {event_id}\nevent: {event}\ndata: {json.dumps(data, default=str)}\n\n".encode()
+def sse(event: str, data: dict[str, Any] | bytes, event_id: int) -> bytes:
+    """One Server-Sent Event (WHATWG HTML, "Server-sent events": id, event and one data line). `data`
+    as bytes is JSON already encoded on one line (json.dumps escapes every newline in a string)."""
+    encoded = data if isinstance(data, bytes) else json.dumps(data, default=str).encode()
+    return f"id: {event_id}\nevent: {event}\ndata: ".encode() + encoded + b"\n\n"
 
 
 class _Client:
@@ -59,7 +57,7 @@ class _Client:
 class StatusStream:
     """The clients of ``/api/events`` and the sampler that feeds them (all on the service loop)."""
 
-    def __init__(self, read_status: Callable[[], Awaitable[dict[str, Any]]]) -> None:
+    def __init__(self, read_status: Callable[[], Awaitable[StatusBody]]) -> None:
         self._read = read_status
         self._clients: set[_Client] = set()
         self._sampler: asyncio.Task[None] | None = None
@@ -136,16 +134,16 @@ class StatusStream:
             except Exception as exc:   # the status is also served (and its error reported) by /api/status
                 log.debug("the live stream could not read the status: %s: %s", type(exc).__name__, exc)
                 continue
-            key = fingerprint(status)
+            key = status.watched
             now = loop.time()
             if key != shown or now - sent_at >= REFRESH_S:
                 shown, sent_at = key, now
                 self._publish(self._status_event(status))
 
-    def _status_event(self, status: dict[str, Any]) -> bytes:
-        return self._event("status", status)
+    def _status_event(self, status: StatusBody) -> bytes:
+        return self._event("status", status.body)
 
-    def _event(self, name: str, data: dict[str, Any]) -> bytes:
+    def _event(self, name: str, data: dict[str, Any] | bytes) -> bytes:
         self._next_id += 1
         return sse(name, data, self._next_id)
 
