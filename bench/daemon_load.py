@@ -1,13 +1,14 @@
 #!/usr/bin/env python3
 """The control API under 200 concurrent clients, next to the same daemon with none, in one run.
 
-Starts ``cell daemon qc_station --sim --port 0 --autostart`` (a private data directory, loopback only),
-waits for Execute, then runs three phases of --phase-s seconds each:
+Starts ``cell daemon qc_station --sim --port 0 --autostart`` (a private data directory, loopback only;
+bench/daemon_under_test.py), waits for Execute, then runs three phases of --phase-s seconds each:
 
 - quiet: nobody but this script's one status read at the end of the phase;
 - load: --clients clients (asyncio + aiohttp, spread over --workers processes), each on a new connection
   per request as ``cell ctl`` makes them, reading ``GET /api/status`` every --interval seconds (0: back
-  to back), all starting at the same moment, every request bounded by --timeout (15 s, ``cell ctl``'s);
+  to back), all starting at the same moment, every request bounded by --timeout (15 s, ``cell ctl``'s),
+  sending --accept-encoding (by default what aiohttp and browsers send: the daemon answers gzip);
 - load_elsewhere: the same load against a bare aiohttp server in another process (a control: what the
   machine's extra load alone does to the daemon's ticks, with no request reaching the daemon).
 
@@ -16,10 +17,15 @@ each phase. For the load phase it prints request latency p50/p99/max, timeouts, 
 both phases the daemon's own tick lateness (p50/p99/max over its last 60 s of ticks: a phase of at
 least 60 s measures that phase alone) and the ticks it counted late and skipped, and the growth of the
 kernel's TcpExt ListenOverflows counter (/proc/net/netstat: machine-wide, so another program's
-overflows count too). The machine's load average is printed with the figures: on a busy 2-core machine
-every number gets worse.
+overflows count too). The machine's load average is printed with the figures (before, after each
+phase, after): on a busy 2-core machine every number gets worse.
+
+The load processes share the daemon's cores (there is no other machine, and the clients must talk to
+127.0.0.0/8 only). --load-nice and --load-cpus lower their priority or pin them to some CPUs, standing in
+for clients on another machine; the JSON says what was used ("load_generator").
 
     python bench/daemon_load.py --json [--clients 200] [--workers 4] [--phase-s 62] [--interval 0.5]
+                                [--load-nice 0] [--load-cpus 0,1] [--accept-encoding "gzip, deflate"]
 """
 
 from __future__ import annotations
@@ -29,20 +35,17 @@ import asyncio
 import json
 import multiprocessing
 import os
-import re
 import resource
-import signal
-import subprocess
 import sys
 import tempfile
 import time
-import urllib.request
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import aiohttp
 import numpy as np
+from daemon_under_test import BenchDaemon
 
 
 def listen_overflows() -> int | None:
@@ -75,55 +78,6 @@ def children(pid: int) -> list[int]:
     return found
 
 
-def get_status(url: str) -> dict[str, Any]:
-    with urllib.request.urlopen(url + "api/status", timeout=15) as response:
-        status: dict[str, Any] = json.loads(response.read())
-        return status
-
-
-class Daemon:
-    def __init__(self, data_dir: Path, seed: int) -> None:
-        self.log_path = data_dir / "daemon.log"
-        env = {**os.environ, "CELL_DATA_DIR": str(data_dir)}
-        for inherited in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "JOURNAL_STREAM"):
-            env.pop(inherited, None)
-        with self.log_path.open("wb") as log:
-            self.proc = subprocess.Popen([sys.executable, "-m", "cell", "daemon", "qc_station", "--sim", "--port", "0",
-                                          "--autostart", "--seed", str(seed)],
-                                         stdout=subprocess.DEVNULL, stderr=log, env=env)
-        self.url = ""
-
-    def wait_listening(self, timeout_s: float) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            match = re.search(r"listening on (http://\S+)", self.log_path.read_text(errors="replace"))
-            if match:
-                self.url = match.group(1)
-                return
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.1)
-        raise SystemExit(f"the daemon did not start:\n{self.log_path.read_text(errors='replace')[-2000:]}")
-
-    def wait_state(self, state: str, timeout_s: float) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if get_status(self.url).get("state") == state:
-                return
-            time.sleep(0.2)
-        raise SystemExit(f"the daemon did not reach {state} within {timeout_s} s")
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=30)
-
-
 def tick_figures(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
     b, a = before["ticks"], after["ticks"]
     return {"ticks": a["ticks"] - b["ticks"], "late": a["late"] - b["late"], "skipped": a["skipped"] - b["skipped"],
@@ -131,10 +85,12 @@ def tick_figures(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any
 
 
 async def load(url: str, clients: int, start_wall: float, seconds: float, interval_s: float,
-               timeout_s: float) -> dict[str, Any]:
+               timeout_s: float, accept_encoding: str) -> dict[str, Any]:
     """One load process: `clients` clients from `start_wall` (time.time()) for `seconds`; raw results."""
     latencies: list[float] = []
     timeouts = errors = 0
+    received = 0
+    headers = {"Accept-Encoding": accept_encoding}
     statuses: dict[int, int] = {}
     limit = aiohttp.ClientTimeout(total=timeout_s)
     loop = asyncio.get_running_loop()
@@ -142,13 +98,14 @@ async def load(url: str, clients: int, start_wall: float, seconds: float, interv
     end_at = loop.time() + seconds
 
     async def client(session: aiohttp.ClientSession) -> None:
-        nonlocal timeouts, errors
+        nonlocal timeouts, errors, received
         next_at = loop.time()
         while loop.time() < end_at:
             t0 = time.perf_counter()
             try:
-                async with session.get(url + "api/status", timeout=limit) as response:
+                async with session.get(url + "api/status", timeout=limit, headers=headers) as response:
                     await response.read()
+                    received += response.content_length or 0   # the bytes on the wire (compressed or not)
                     statuses[response.status] = statuses.get(response.status, 0) + 1
                 latencies.append(time.perf_counter() - t0)
             except TimeoutError:
@@ -164,22 +121,29 @@ async def load(url: str, clients: int, start_wall: float, seconds: float, interv
 
     # force_close: a new connection per request, as `cell ctl` (urllib) makes them.
     connector = aiohttp.TCPConnector(force_close=True, limit=0)
-    async with aiohttp.ClientSession(connector=connector) as session:
+    async with aiohttp.ClientSession(connector=connector, auto_decompress=True) as session:
         await asyncio.gather(*(client(session) for _ in range(clients)))
-    return {"latencies": latencies, "timeouts": timeouts, "errors": errors, "statuses": statuses}
+    return {"latencies": latencies, "timeouts": timeouts, "errors": errors, "statuses": statuses,
+            "received": received}
 
 
-def _load_process(args: tuple[str, int, float, float, float, float]) -> dict[str, Any]:
+def _load_process(job: tuple[tuple[Any, ...], int, list[int] | None]) -> dict[str, Any]:
+    args, nice, cpus = job
+    if nice:
+        os.nice(nice)
+    if cpus:
+        os.sched_setaffinity(0, cpus)
     return asyncio.run(load(*args))
 
 
-def run_load(url: str, clients: int, workers: int, seconds: float, interval_s: float,
-             timeout_s: float) -> dict[str, Any]:
-    """`clients` clients spread over `workers` processes (one Python thread cannot make 400 requests a
-    second on a busy machine: the load generator would measure itself)."""
+def run_load(url: str, args: argparse.Namespace) -> dict[str, Any]:
+    """`--clients` clients spread over `--workers` processes (one Python thread cannot make 400 requests
+    a second on a busy machine: the load generator would measure itself)."""
+    clients, workers, seconds, interval_s = args.clients, args.workers, args.phase_s, args.interval
     start_wall = time.time() + 1.0
     shares = [clients // workers + (1 if i < clients % workers else 0) for i in range(workers)]
-    jobs = [(url, n, start_wall, seconds, interval_s, timeout_s) for n in shares if n]
+    jobs = [((url, n, start_wall, seconds, interval_s, args.timeout, args.accept_encoding), args.load_nice,
+             args.load_cpus) for n in shares if n]
     with ProcessPoolExecutor(len(jobs), mp_context=multiprocessing.get_context("spawn")) as pool:
         parts = list(pool.map(_load_process, jobs))
     latencies = [x for part in parts for x in part["latencies"]]
@@ -196,14 +160,24 @@ def run_load(url: str, clients: int, workers: int, seconds: float, interval_s: f
             "timeouts": sum(p["timeouts"] for p in parts), "errors": sum(p["errors"] for p in parts),
             "http_status": {str(k): v for k, v in sorted(statuses.items())},
             "requests_per_s": round(len(latencies) / seconds, 1),
+            "bytes_per_response": round(sum(p["received"] for p in parts) / len(latencies)) if latencies else None,
             "latency_ms": {"p50": pct(50), "p99": pct(99), "max": round(float(ms.max()), 2) if len(ms) else None}}
 
 
 def _stand_in_server(body: bytes, ports: Any, stop: Any) -> None:
-    """A bare aiohttp server in its own process serving `body` as /api/status (the control phase)."""
+    """A bare aiohttp server in its own process serving `body` as /api/status (the control phase), gzip
+    to a client that accepts it, as the daemon does."""
+    import gzip
+
     from aiohttp import web
 
+    from cell.daemon.http_api import accepts_gzip
+
+    packed = gzip.compress(body, 6)
+
     async def status(request: web.Request) -> web.Response:
+        if accepts_gzip(request.headers.get("Accept-Encoding")):
+            return web.Response(body=packed, content_type="application/json", headers={"Content-Encoding": "gzip"})
         return web.Response(body=body, content_type="application/json")
 
     async def serve() -> None:
@@ -230,8 +204,7 @@ def load_elsewhere(body: bytes, args: argparse.Namespace) -> dict[str, Any]:
     server.start()
     try:
         port = ports.get(timeout=60)
-        return run_load(f"http://127.0.0.1:{port}/", args.clients, args.workers, args.phase_s, args.interval,
-                        args.timeout)
+        return run_load(f"http://127.0.0.1:{port}/", args)
     finally:
         stop.set()
         server.join(timeout=30)
@@ -249,34 +222,44 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=4, help="load-generating processes")
     parser.add_argument("--timeout", type=float, default=15.0, help="one request's limit")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--load-nice", type=int, default=0, help="nice increment of the load processes (0..19)")
+    parser.add_argument("--load-cpus", type=lambda text: [int(c) for c in text.split(",")], default=None,
+                        help="CPUs the load processes may run on, e.g. 1 (default: any)")
+    parser.add_argument("--accept-encoding", default="gzip, deflate",
+                        help='what the clients accept ("identity": uncompressed, as `cell ctl` reads)')
     args = parser.parse_args()
     if not (1 <= args.clients <= 1000 and 1.0 <= args.phase_s <= 600.0 and args.interval >= 0.0
             and 1 <= args.workers <= 16):
         parser.error("--clients 1..1000, --phase-s 1..600, --interval >= 0, --workers 1..16")
+    if not 0 <= args.load_nice <= 19:
+        parser.error("--load-nice 0..19")
     result: dict[str, Any] = {"benchmark": "daemon_load", "station": "qc_station", "cpus": os.cpu_count(),
-                              "load_average_before": [round(x, 2) for x in os.getloadavg()]}
+                              "load_average_before": [round(x, 2) for x in os.getloadavg()],
+                              "load_generator": {"processes": args.workers, "nice": args.load_nice,
+                                                 "cpus": args.load_cpus or sorted(os.sched_getaffinity(0)),
+                                                 "accept_encoding": args.accept_encoding,
+                                                 "same_machine": True, "loopback": True}}
     with tempfile.TemporaryDirectory(prefix="cell-daemon-load-") as tmp:
-        daemon = Daemon(Path(tmp), args.seed)
+        daemon = BenchDaemon("qc_station", Path(tmp), ["--autostart", "--seed", str(args.seed)])
         try:
-            daemon.wait_listening(120.0)
             daemon.wait_state("Execute", 120.0)
             result["url"] = daemon.url
             phases: dict[str, Any] = {}
             for name in ("quiet", "load", "load_elsewhere"):
                 overflows = listen_overflows()
-                before = get_status(daemon.url)
+                before = daemon.status()
                 cpu_before = cpu_seconds(daemon.proc.pid)
                 http_before = sum(cpu_seconds(c) for c in children(daemon.proc.pid))
                 own_before = resource.getrusage(resource.RUSAGE_CHILDREN)
                 if name == "load":
-                    phases[name] = run_load(daemon.url, args.clients, args.workers, args.phase_s, args.interval,
-                                            args.timeout)
+                    phases[name] = run_load(daemon.url, args)
                 elif name == "load_elsewhere":
                     phases[name] = load_elsewhere(json.dumps(before).encode(), args)
                 else:
                     time.sleep(args.phase_s)
                     phases[name] = {}
-                after = get_status(daemon.url)
+                after = daemon.status()
+                phases[name]["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
                 phases[name]["daemon_cpu_s"] = round(cpu_seconds(daemon.proc.pid) - cpu_before, 2)
                 phases[name]["http_process_cpu_s"] = round(
                     sum(cpu_seconds(c) for c in children(daemon.proc.pid)) - http_before, 2)

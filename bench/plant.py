@@ -24,20 +24,18 @@ import argparse
 import asyncio
 import json
 import os
-import re
 import shutil
-import signal
 import socket
 import subprocess
 import sys
 import tempfile
 import time
-import urllib.request
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from asyncua import Client
+from daemon_under_test import BenchDaemon
 
 ROOT = Path(__file__).resolve().parents[1]
 STATION = ROOT / "tests" / "plant" / "stations" / "unit.toml"
@@ -58,56 +56,11 @@ def percentiles(values: list[float]) -> dict[str, float]:
             "n": len(values)}
 
 
-class Daemon:
+class Daemon(BenchDaemon):
+    """The plant tests' station under a daemon, with the test plugin on the path."""
+
     def __init__(self, folder: Path, args: list[str]) -> None:
-        folder.mkdir(parents=True, exist_ok=True)
-        self.folder = folder
-        env = {**os.environ, "CELL_DATA_DIR": str(folder), "PYTHONPATH": str(PLUGIN)}
-        self.log = folder / "daemon.log"
-        with self.log.open("ab") as log:
-            self.proc = subprocess.Popen([sys.executable, "-m", "cell", "daemon", str(STATION), "--sim", "--port",
-                                          "0", *args], stdout=subprocess.DEVNULL, stderr=log, env=env)
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            match = re.search(r"listening on (http://\S+)", self.log.read_text(errors="replace"))
-            if match:
-                self.url = match.group(1).rstrip("/")
-                self.token = (folder / "daemon.token").read_text().strip()
-                return
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.1)
-        raise SystemExit(f"the daemon did not start:\n{self.log.read_text(errors='replace')[-2000:]}")
-
-    def status(self) -> dict[str, Any]:
-        with urllib.request.urlopen(self.url + "/api/status", timeout=15) as r:
-            answer: dict[str, Any] = json.loads(r.read())
-            return answer
-
-    def command(self, name: str) -> None:
-        req = urllib.request.Request(self.url + "/api/command", data=json.dumps({"command": name}).encode(),
-                                     headers={"Authorization": f"Bearer {self.token}",
-                                              "Content-Type": "application/json"}, method="POST")
-        with urllib.request.urlopen(req, timeout=15):
-            pass
-
-    def wait_state(self, state: str, timeout_s: float = 30.0) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if self.status()["state"] == state:
-                return
-            time.sleep(0.02)
-        raise SystemExit(f"the daemon did not reach {state}")
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=30)
+        super().__init__(STATION, folder, args, env={"PYTHONPATH": str(PLUGIN)})
 
 
 class Mosquitto:

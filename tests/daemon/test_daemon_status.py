@@ -269,3 +269,31 @@ def test_a_killed_api_process_comes_back_on_the_same_port_with_an_alarm(lone: Da
                                                   if a["code"] == "api_down"] == [True])
     assert "the control API's process exited (code -9)" in lone.log()
     assert lone.ok("reset")["entered"] == "Resetting"   # commands work again: the token reached the new one
+
+
+def test_the_counters_follow_every_commit_and_only_then_query(tmp_path: Path) -> None:
+    """Counters read on the tick thread: right after a commit (no half-second cache), and two parts that
+    finish at the same station time are both in the OEE's list."""
+    from cell.daemon.counters import PartCounters
+    from cell.records import PartRecords
+
+    clock = SimClock(0.02)
+    records = PartRecords(tmp_path / "parts.sqlite", "unit", clock=clock, sim=True)
+    counters = PartCounters(tmp_path / "parts.sqlite", records.run_id, "unit")
+    assert counters.read()["counters"]["parts_in"] == 0 and counters.finished() == []
+    first, second = records.begin(), records.begin()
+    assert counters.read()["counters"]["in_progress"] == 2
+    unchanged = counters.read()
+    assert counters.read() is unchanged   # nothing committed since: the cached answer, no query
+    records.finish(first, verdict="accept", reasons=[], destination="good")
+    records.finish(second, verdict="reject", reasons=["too small"], destination="bad")   # the same station time
+    assert counters.read()["counters"] == {"parts_in": 2, "accepted": 1, "rejected": 1, "in_progress": 0,
+                                                "interrupted": 0, "recovered": 0}
+    assert counters.finished() == [(0.0, True), (0.0, False)]
+    clock.advance(5)
+    third = records.begin()
+    records.finish(third, verdict="ok", reasons=[], destination="good")
+    assert counters.finished() == [(0.0, True), (0.0, False), (0.1, True)]
+    assert counters.read()["last_finished"]["id"] == third
+    counters.close()
+    records.close()
