@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -31,6 +31,7 @@ from devices.geometry import Pose
 from devices.kinds import simulate
 from devices.params import Params
 from devices.scara.sim_robot import SimulatedScara
+from devices.sim.camera_model import IMAGE_MODELS
 from devices.sim.pcb_optics import CameraSpec, LaserMount, SpotGeometry, laser_spots
 from devices.sim.pcb_render import (
     MATERIAL_INDEX,
@@ -41,6 +42,9 @@ from devices.sim.pcb_render import (
     default_features,
 )
 from devices.sim.pcb_thermal import HotAirSpec, JointState, SolderSpec, jet_efficiency, relax, time_constant_s
+
+if TYPE_CHECKING:
+    from devices.sim.camera_model.pcb_scene import IndependentPcbCamera
 
 # Image level of a unit-reflectance surface under the laser core at a 0.3 mm (1-sigma) spot and
 # power 1: a 40 mW class-3R diode into a webcam with auto-exposure off saturates by far (paper 3.3
@@ -78,6 +82,9 @@ class PcbWorldConfig:
     laser_mount_seed: int | None = None
     board_arrives_s: float = 1.0         # the operator puts the board on the fixture at this time
     board_input: str = "di7"             # the robot controller's input that reads true while a board is there
+    # Which image model the flange camera renders with: "own" (this module, devices/sim/pcb_render)
+    # or "independent" (devices/sim/camera_model/pcb_scene), so a scenario can run on both (issue 19).
+    image_model: str = "own"
 
     @classmethod
     def from_params(cls, params: Params) -> PcbWorldConfig:
@@ -121,6 +128,7 @@ class PcbWorldConfig:
             camera=camera, lasers=lasers, hot_air=hot_air, laser_mount_seed=mount_seed,
             board_arrives_s=params.get_float("board_arrives_s", d.board_arrives_s, min=0.0),
             board_input=params.get_str("board_input", d.board_input),
+            image_model=params.get_str("image_model", d.image_model, choices=IMAGE_MODELS),
         )
 
 
@@ -206,6 +214,12 @@ class PcbWorld(World):
         self._carried: str | None = None     # the component lifted on the nozzle
         self._last_step: float | None = None
         self.frames_rendered = 0
+        self.independent: IndependentPcbCamera | None = None
+        if cfg.image_model == "independent":
+            from devices.sim.camera_model.pcb_scene import IndependentPcbCamera
+
+            # Its own stream, drawn last: the rest of the world is the same on either model.
+            self.independent = IndependentPcbCamera(self, np.random.default_rng(int(rng.integers(2 ** 63))))
 
     # -- frames -----------------------------------------------------------------------------------
     def board_to_world(self, x: float, y: float) -> tuple[float, float]:
@@ -264,6 +278,12 @@ class PcbWorld(World):
         w, h = cfg.camera.width, cfg.camera.height
         if not math.isfinite(depth) or depth <= 1.0:
             return np.zeros((h, w, 3), np.uint8)
+        if self.independent is not None:
+            spots = laser_spots(cfg.camera, cfg.lasers, self.laser_rays, pose, cfg.board_z_mm) if self.lasers_on \
+                else [None, None]
+            on = [None] * self._dead_lasers + list(spots[self._dead_lasers:])
+            self.frames_rendered += 1
+            return self.independent.render(pose, depth, on, self.exposure)
         level = self.texture.level_for(depth / cfg.camera.focal_px)
         m = self.texel_to_image(pose, level)
         table = MATERIALS[MATERIAL_INDEX["table"]].bgr
@@ -456,6 +476,8 @@ class PcbWorld(World):
             comp.state = "lifted"
             self._carried = comp.ref
             self.texture.remove_component(comp.ref)
+            if self.independent is not None:
+                self.independent.remove_component(comp.ref)
         self._sealed = None
 
     def device(self, ctx: BuildContext) -> Device:
@@ -501,6 +523,7 @@ class PcbWorld(World):
         bx, by, ba = self.board_pose
         ox, oy = self.config.board_origin_mm
         return {
+            "image_model": self.config.image_model,
             "board_offset_mm": [bx - ox, by - oy],
             "board_yaw_error_deg": math.degrees(ba) - self.config.board_yaw_deg,
             "components": {
