@@ -35,7 +35,7 @@ def test_the_normal_job_passes_on_either_image_model(scenario: str, model: str) 
 
 
 def test_a_bad_image_model_is_a_one_line_error_at_its_line(tmp_path: Path) -> None:
-    toml = write_station(tmp_path, replace={'[sim]\nworld = "pcb"\n': '[sim]\nworld = "pcb"\nimage_model = "photoreal"\n'})
+    toml = write_station(tmp_path, replace={'image_model = "own"': 'image_model = "photoreal"'})
     line = next(i for i, text in enumerate(toml.read_text(encoding="utf-8").splitlines(), 1) if "photoreal" in text)
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
