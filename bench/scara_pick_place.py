@@ -38,8 +38,10 @@ import numpy as np
 
 from algo.vision.circles import canny_edges, find_circles
 from cell.clock import SimClock
+from cell.services import Services
 from cell.station.config import load_station_config
 from cell.station.runtime import Station, StationOptions
+from cell.tree.node import TreeContext
 from cell.tree.registry import NodeRegistry
 from devices.factory import WorldContext
 from devices.sim.scara_cell import PAPER_MEAN_ERROR_MM, ScaraCellWorld
@@ -177,7 +179,7 @@ class _Holder:
     """Enough of a node for `station_camera`: the services with the station config."""
 
     def __init__(self, config: Any) -> None:
-        self.ctx = type("Ctx", (), {"services": {"station": config}})()
+        self.ctx = TreeContext(clock=SimClock(0.02), services=Services(station=config))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -34,7 +34,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from cell.clock import SimClock
 from cell.records import PartRecords
+from cell.station.config import load_station_config
 from cell.station.runtime import Station, StationOptions
 
 TARGET_SPEEDUP = 100.0
@@ -100,9 +102,10 @@ def stats_us(values: list[float]) -> dict[str, float]:
 
 
 def run(parts: int, seed: int, workdir: Path, *, record: bool, timed: Stopwatch | None = None) -> dict[str, Any]:
-    station = Station.open("qc_station", options=StationOptions(sim=True, seed=seed, sim_overrides={"parts": parts}))
-    records = PartRecords(workdir / f"parts-{record}-{parts}.sqlite", "qc_station", clock=station.clock, sim=True)
-    station.context.services["records"] = records
+    clock = SimClock(1.0 / load_station_config("qc_station").tick_hz)
+    records = PartRecords(workdir / f"parts-{record}-{parts}.sqlite", "qc_station", clock=clock, sim=True)
+    station = Station.open("qc_station", options=StationOptions(sim=True, seed=seed, clock=clock, records=records,
+                                                                sim_overrides={"parts": parts}))
     station.connect()
     recorder = None
     if record:

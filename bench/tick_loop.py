@@ -93,7 +93,7 @@ def ours(config_path: Path, rate_hz: float, seconds: float, record_dir: Path | N
     clock = WallClock(1.0 / rate_hz)
     records = PartRecords(workdir / f"bench-{rate_hz:g}.sqlite", config.name, clock=clock, sim=True)
     station = Station(config, NodeRegistry.default(), StationOptions(sim=True, clock=clock,
-                                                                     services={"records": records}))
+                                                                     records=records))
     recorder = None
     try:
         station.build()

@@ -19,8 +19,8 @@ from pathlib import Path
 
 from cell.clock import SimClock
 from cell.errors import SourceError, SourceErrors
-from cell.tree.builder import BuildOptions, build_tree
 from cell.tree.document import load_document
+from cell.tree.loader import load_tree
 from cell.tree.node import TreeContext
 from cell.tree.registry import NodeRegistry
 from cell.tree.xmlfile import parse_xml
@@ -69,8 +69,8 @@ def main() -> int:
                         + "</Sequence></BehaviorTree>" for i in range(6))
         many.write_text(f'<root BTCPP_format="4" main_tree_to_execute="L0">{trees}'
                         '<BehaviorTree ID="L6"><AlwaysSuccess/></BehaviorTree></root>', encoding="utf-8")
-        result["refuse_million_node_subtrees_s"] = seconds(lambda: refused(lambda: build_tree(
-            load_document(many), registry, BuildOptions(context=TreeContext(clock=SimClock())))))
+        result["refuse_million_node_subtrees_s"] = seconds(lambda: refused(lambda: load_tree(
+            many, registry, TreeContext(clock=SimClock()))))
     if args.json:
         print(json.dumps({k: round(v, 4) for k, v in result.items()}))
     else:

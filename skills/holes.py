@@ -112,7 +112,7 @@ class _LocateCircle(Skill):
         if chosen is None:
             return FAILURE
         pose = Pose(chosen.x_mm, chosen.y_mm, self.get_input("z_mm"))
-        telemetry = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         if telemetry is not None:
             telemetry.publish("located", part_id="", part=self.WHAT, x_mm=chosen.x_mm, y_mm=chosen.y_mm,
                               angle_deg=0.0, score=1.0, camera=grab.result.camera)
@@ -140,7 +140,7 @@ class _LocateCircle(Skill):
         self.last_ms = (time.perf_counter() - started) * 1000.0
         self.last_search = search
         inside = [c for c in search.found if region[0] <= c.x_mm <= region[1] and region[2] <= c.y_mm <= region[3]]
-        telemetry = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         if telemetry is not None:
             telemetry.publish("vision_compute", node=self.path, what=self.WHAT, compute_ms=round(self.last_ms, 2))
         if telemetry is not None and telemetry.active:

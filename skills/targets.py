@@ -236,7 +236,7 @@ def announce_target(node: Any, robot: Robot, *, pose: Pose | None = None,
                     joints: Sequence[float] | None = None) -> None:
     """Tell the station's observers what a robot is about to be commanded to (the recorder draws it as
     ``cell/ROBOT/target`` or ``robot/ROBOT/target_joints``). Called right before the move command."""
-    telemetry = node.ctx.services.get("telemetry")
+    telemetry = node.ctx.services.telemetry
     if telemetry is None:
         return
     role = str(getattr(robot, "name", "robot"))

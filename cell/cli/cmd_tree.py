@@ -169,15 +169,13 @@ def _used_skills(path: Path, registry: NodeRegistry) -> NodeRegistry:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    from cell.tree.builder import BuildOptions, build_tree
-    from cell.tree.document import load_document
+    from cell.tree.loader import load_tree
     from cell.tree.node import TreeContext
     from cell.tree.registry import NodeRegistry
     from cell.tree.render import render_text, write_render
 
-    doc = load_document(args.tree)
-    tree = build_tree(doc, NodeRegistry.default(), BuildOptions(
-        context=TreeContext(clock=SimClock()), tree_id=args.tree_id, check_flow=False))
+    tree = load_tree(args.tree, NodeRegistry.default(), TreeContext(clock=SimClock()), tree_id=args.tree_id,
+                     check_flow=False)
     layout, ports = args.layout.upper(), not args.no_ports
     if args.output:
         write_render(tree, Path(args.output), layout=layout, ports=ports)

@@ -121,12 +121,11 @@ def tree_problems(path: Path, registry: NodeRegistry) -> list[Problem]:
 
 
 def _tree_alone(path: Path, registry: NodeRegistry) -> list[Problem]:
-    from cell.tree.builder import BuildOptions, check_document
-    from cell.tree.document import load_document
+    from cell.tree.loader import check_tree_file
     from cell.tree.node import TreeContext
 
     try:                                  # a subtree library (no main tree) has each of its trees checked
-        check_document(load_document(path), registry, BuildOptions(context=TreeContext(clock=SimClock())))
+        check_tree_file(path, registry, TreeContext(clock=SimClock()))
     except _ERRORS as exc:
         return problems_of(exc, path)
     return []
@@ -191,14 +190,13 @@ def station_problems(config: StationConfig, registry: NodeRegistry) -> list[Prob
 
 def _built_tree_problems(config: StationConfig, doc: TreeDocument, registry: NodeRegistry) -> list[Problem]:
     from cell.daemon.acting_trees import read_acting_trees
-    from cell.tree.builder import BuildOptions, build_tree
+    from cell.station.trees import build_station_tree
     from cell.tree.node import TreeContext
 
     found: list[Problem] = []
-    roles: dict[str, type | None] = {role: None for role in config.devices}
+    roles: dict[str, type | None] = {role: None for role in config.devices}   # roles known, kinds not built
     try:
-        build_tree(doc, registry, BuildOptions(context=TreeContext(clock=SimClock()), initial=dict(config.blackboard),
-                                               device_roles=roles))
+        build_station_tree(config, registry, TreeContext(clock=SimClock()), device_roles=roles, doc=doc)
     except _ERRORS as exc:
         found.extend(problems_of(exc, config.tree_path))
     try:
@@ -210,9 +208,8 @@ def _built_tree_problems(config: StationConfig, doc: TreeDocument, registry: Nod
         # An acting tree shares the main tree's blackboard in the daemon, so what it reads may be written
         # by the main tree: its data flow is not checked alone (pass 1 has checked every definition).
         try:
-            build_tree(doc, registry, BuildOptions(context=TreeContext(clock=SimClock()),
-                                                   initial=dict(config.blackboard), device_roles=roles,
-                                                   tree_id=tree_id, check_flow=False))
+            build_station_tree(config, registry, TreeContext(clock=SimClock()), device_roles=roles, doc=doc,
+                               tree_id=tree_id, check_flow=False)
         except _ERRORS as exc:
             found.extend(problems_of(exc, config.tree_path))
     return found

@@ -314,7 +314,7 @@ class StationController:
 
     def _note_part(self, step: str, data: dict[str, Any]) -> None:
         """A step on the part in progress in the part records (an injected fault, named as such)."""
-        records = self.station.context.services.get("records")
+        records = self.station.context.services.records
         if records is None:
             return
         try:

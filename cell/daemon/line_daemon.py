@@ -82,7 +82,7 @@ class LineDaemon:
             run_info=lambda key: {"daemon": True, "pid": os.getpid(), "seed": opts.seed, "line": key}))
         clock = WallClock(1.0 / config.tick_hz)
         self.line = line = Line(config, NodeRegistry.default(), LineOptions(
-            sim=opts.sim, seed=opts.seed, services=session.services, clock=clock))
+            sim=opts.sim, seed=opts.seed, records=session.records_for, clock=clock))
         session.attach(line)
         try:
             line.build()

@@ -143,7 +143,7 @@ class Daemon:
             cleanup.append(("the part records", session.close_records))
             persistence = StatePersistence(records)
             station = Station(config, NodeRegistry.default(), StationOptions(
-                sim=opts.sim, seed=opts.seed, clock=clock, services={"records": records}))
+                sim=opts.sim, seed=opts.seed, clock=clock, records=records))
             cleanup.append(("the station", lambda: self._close_station(station, records, persistence)))
             station.build()
             self.frames = LastFrames(station.telemetry)

@@ -81,11 +81,11 @@ class RunSession:
         self._rested_at: float | None = None
         self._wall_start = time.monotonic()
 
-    # -- building (LineOptions.services calls `services` for each station it builds) ------------------
-    def services(self, key: str, config: StationConfig) -> dict[str, Any]:
-        """The services a station of the cell gets from the run: its part records."""
+    # -- building (LineOptions.records calls `records_for` for each station it builds) ----------------
+    def records_for(self, key: str, config: StationConfig) -> PartRecords:
+        """The part records a station of the cell gets from the run (`Services.records`)."""
         assert self.cell is not None, "attach the cell first"
-        return {"records": self.open_records(key, config, self.cell.clock, in_line=not self.cell.config.single)}
+        return self.open_records(key, config, self.cell.clock, in_line=not self.cell.config.single)
 
     def open_records(self, key: str, config: StationConfig, clock: Any, *, in_line: bool = False) -> PartRecords:
         s = self.settings
@@ -101,7 +101,7 @@ class RunSession:
         return self.records[key]
 
     def attach(self, cell: Line) -> None:
-        """Run `cell` (built later by the caller; `services` opens its stations' records meanwhile)."""
+        """Run `cell` (built later by the caller; `records_for` opens its stations' records meanwhile)."""
         self.cell = cell
         self.end = JobEnd(lambda: cell.world, lambda: self.watches, lambda: cell.clock.now())
 
@@ -312,7 +312,7 @@ def open_cell(settings: RunSettings, config: Any, registry: Any, *, blackboard: 
 
     session = RunSession(settings)
     cell = Line(config, registry, LineOptions(sim=settings.sim, seed=settings.seed, sim_overrides=sim_overrides,
-                                             services=session.services, blackboard=blackboard))
+                                             records=session.records_for, blackboard=blackboard))
     session.attach(cell)
     return cell, session
 

@@ -50,7 +50,7 @@ class LineProcess:
             run_info=lambda key: {"line": config.name, "station": key}, report_recovered=False,
             recording=RecordingRequest(record=record_path) if record_path is not None else None))
         self.line = line = Line(config, registry, LineOptions(sim=True, seed=seed, sim_overrides=sim_overrides,
-                                                              services=session.services, blackboard=blackboard))
+                                                              records=session.records_for, blackboard=blackboard))
         line.clock = clock    # the scenario's clock: events and checks run on it
         session.attach(line)
         assert session.end is not None

@@ -186,7 +186,7 @@ class StationProcess:
         self.controller: StationController | None = None
         self.shutdown: ShutdownSequence | None = None
         self.recorder: Any = None
-        options = replace(spec.options, clock=spec.clock, services={**spec.options.services, "records": self.records})
+        options = replace(spec.options, clock=spec.clock, records=self.records)
         self.station = station = Station(config, spec.registry, options)
         self.job_end = JobEnd(lambda: self.station.world, lambda: self.session.watches, spec.clock.now)
         station.events.subscribe(observers.on_event)
@@ -213,10 +213,7 @@ class StationProcess:
             assert station.world is not None
             station.world = ForcingWorld(station.world, spec.forces, station.devices)
         else:
-            station.world = carry.station.world
-            station.context.services["world"] = carry.station.context.services.get("world")
-            station.devices.update(carry.station.devices)
-            station.tree = station.build_tree(None)
+            station.build(restart_of=carry.station)
         if spec.lifecycle:
             policy = read_alarm_policy(config)
             acting = read_acting_trees(config, load_document(config.tree_path))
@@ -258,7 +255,7 @@ class StationProcess:
     @property
     def hook_world(self) -> Any:
         """The world whose ``sim_*`` hooks events call (the real one, not the forcing wrapper)."""
-        return self.station.context.services.get("world")
+        return self.station.context.services.world
 
     def trees(self) -> list[Tree]:
         return list(self.station.trees.values())

@@ -22,8 +22,8 @@ from cell.clock import SimClock
 from cell.errors import SourceErrors
 from cell.scenario.model import ScriptedResult, Substitution
 from cell.scenario.times import EPS_S
-from cell.tree.builder import BuildOptions, build_tree
 from cell.tree.document import TreeDocument
+from cell.tree.loader import load_tree
 from cell.tree.node import NodeError, TreeContext
 from cell.tree.registry import NodeRegistry
 from cell.tree.skill import Skill
@@ -73,8 +73,7 @@ def _nodes(doc: TreeDocument, registry: NodeRegistry) -> list[tuple[str, str, st
     found: list[tuple[str, str, str]] = []
     for tree_id in doc.trees:
         try:
-            tree = build_tree(doc, registry, BuildOptions(context=TreeContext(clock=SimClock()), tree_id=tree_id,
-                                                          check_flow=False))
+            tree = load_tree(doc, registry, TreeContext(clock=SimClock()), tree_id=tree_id, check_flow=False)
         except SourceErrors:
             continue   # the station's own build reports it, with every problem
         found.extend((node.path, node.registration_id, node.name) for node in tree.nodes)

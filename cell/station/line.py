@@ -33,7 +33,7 @@ import logging
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from cell.clock import SimClock, WallClock
 from cell.errors import CellError, ConfigError
@@ -44,6 +44,9 @@ from cell.tree.registry import NodeRegistry
 from cell.tree.status import RUNNING, TickResult
 from devices.factory import World, WorldContext
 from devices.params import Params, TomlSource
+
+if TYPE_CHECKING:
+    from cell.records import PartRecords
 
 log = logging.getLogger("cell.line")
 
@@ -240,8 +243,8 @@ class LineOptions:
     # Builds the world instead of the ``cell.worlds`` entry the line's [sim] names (a test's own world),
     # with the same `WorldContext`.
     world_factory: Callable[[WorldContext], World] | None = None
-    # Application services for one station (records, ...), by station key and config.
-    services: Callable[[str, StationConfig], dict[str, Any]] | None = None
+    # The part records of one station (`Services.records`), by station key and config.
+    records: Callable[[str, StationConfig], PartRecords] | None = None
     blackboard: dict[str, dict[str, Any]] = field(default_factory=dict)   # initial values per station key
     clock: SimClock | WallClock | None = None    # the daemon's wall clock, also with --sim
 
@@ -279,13 +282,12 @@ class Line:
                 raise config.sim.params.error("world", f"world '{config.sim.world}' is not a line world (it "
                                                        "cannot build the devices of several stations)")
         for key, station_config in config.stations.items():
-            services: dict[str, Any] = {} if config.single else {"line": LineInfo(config, key)}
-            if self.options.services is not None:
-                services.update(self.options.services(key, station_config))
+            records = self.options.records(key, station_config) if self.options.records is not None else None
             shared = self.world.station_world(key) if isinstance(self.world, LineWorld) and not config.single \
                 else self.world
             station = Station(station_config, self.registry, StationOptions(
-                sim=self.options.sim, seed=self.options.seed, clock=self.clock, world=shared, services=services,
+                sim=self.options.sim, seed=self.options.seed, clock=self.clock, world=shared, records=records,
+                line=None if config.single else LineInfo(config, key),
                 blackboard=dict(self.options.blackboard.get(key, {}))))
             station.build()
             self.stations[key] = station

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cell.alarms import AlarmLog, EventLog
 from cell.clock import SimClock, WallClock
 from cell.errors import SourceError, SourceErrors
+from cell.services import Services
 from cell.station.config import StationConfig, load_station_config
 from cell.station.devices import build_devices, build_world
 from cell.station.services import start_services
@@ -32,6 +33,10 @@ from cell.tree.tree import Tree
 from devices.base import Device, DeviceFault
 from devices.factory import World
 
+if TYPE_CHECKING:
+    from cell.records import PartRecords
+    from cell.station.line import LineInfo
+
 log = logging.getLogger("cell.station")
 
 
@@ -41,7 +46,8 @@ class StationOptions:
     seed: int | None = None
     clock: SimClock | WallClock | None = None
     sim_overrides: dict[str, Any] = field(default_factory=dict)   # extra [sim] parameters (--parts N, ...)
-    services: dict[str, Any] = field(default_factory=dict)        # application services (records, ...)
+    records: PartRecords | None = None          # the run's part database (`Services.records`)
+    line: LineInfo | None = None                # the line this station is one of several in (`Services.line`)
     substitutions: dict[str, Any] = field(default_factory=dict)   # pattern -> node type or TestNodeConfig
     blackboard: dict[str, Any] = field(default_factory=dict)      # initial values on top of the station's
     # A simulated world shared with other stations (a line, `cell.station.line`): with `sim`, the
@@ -66,7 +72,7 @@ class Station:
         # Called with the station time at the start of every tick, after the world advanced and before
         # the tree, also on ticks without a tree (the daemon's): services that must keep answering
         # whatever the tree does (a collision zone's arbiter). A station service adds itself here
-        # through the ``pollers`` service (`cell.station.services`).
+        # through `Services.pollers` (`cell.station.services`).
         self.pollers: list[Callable[[float], None]] = []
         self.world: World | None = None
         self.devices: dict[str, Device] = {}
@@ -74,11 +80,14 @@ class Station:
         self.tree: Tree | None = None
         self.last_result: TickResult | None = None
         self.tick_count = 0
-        self.context = TreeContext(clock=self.clock, devices=self.devices, services={
-            "station": config, "alarms": self.alarms, "events": self.events, "telemetry": self.telemetry,
-            "pollers": self.pollers, **options.services})
+        self.context = TreeContext(clock=self.clock, devices=self.devices, services=self._services(None))
 
     # -- building -------------------------------------------------------------------------------------
+    def _services(self, world: World | None) -> Services:
+        """The one place a station's `Services` are made: its own logs, what the run hands it, its world."""
+        return Services(station=self.config, alarms=self.alarms, events=self.events, telemetry=self.telemetry,
+                        records=self.options.records, world=world, line=self.options.line, pollers=self.pollers)
+
     @classmethod
     def open(cls, name_or_path: str | Path, *, registry: NodeRegistry | None = None,
              options: StationOptions | None = None) -> Station:
@@ -88,22 +97,31 @@ class Station:
         station.build()
         return station
 
-    def build(self, *, on: Station | None = None) -> None:
+    def build(self, *, on: Station | None = None, restart_of: Station | None = None) -> None:
         """Build the world, the devices, the services and the main tree. With `on` (the daemon's
         reload): a new version of the station's files on `on`'s running world and devices, sharing
         its services (alarms, records, ...) but with its own pollers, which start when the version is
-        installed; nothing is connected or started here."""
+        installed; nothing is connected or started here. With `restart_of` (a scenario's restarted
+        process): this station's own services on the world and devices `restart_of` left running."""
         if on is not None:
             self.world = on.world
             self.devices = on.devices
-            services = {**on.context.services, "station": self.config, "pollers": self.pollers}
+            services = replace(on.context.services, station=self.config, pollers=self.pollers,
+                               plugins=dict(on.context.services.plugins))
             self.context = TreeContext(clock=self.clock, devices=self.devices, services=services)
+            self.tree = self.build_tree(None)
+            return
+        if restart_of is not None:
+            self.world = restart_of.world
+            self.devices.update(restart_of.devices)
+            self.context = TreeContext(clock=self.clock, devices=self.devices,
+                                       services=self._services(restart_of.context.services.world))
             self.tree = self.build_tree(None)
             return
         if self.options.sim:
             self.world = self.options.world or build_world(self.config, self.clock, seed=self.options.seed,
                                                            overrides=self.options.sim_overrides)
-            self.context.services["world"] = self.world
+            self.context = TreeContext(clock=self.clock, devices=self.devices, services=self._services(self.world))
         self.devices.update(build_devices(self.config, self.clock, world=self.world))
         start_services(self.context)   # plugged-in services (a collision zone's arbiter): cell.station.services
         self.tree = self.build_tree(None)
@@ -218,10 +236,8 @@ class Station:
     def summary(self) -> Mapping[str, Any]:
         """The world's truth, plus what station services count (a service with ``run_summary()``)."""
         summary: dict[str, Any] = dict(self.world.summary()) if self.world is not None else {}
-        for service in list(self.context.services.values()):
-            counts = getattr(service, "run_summary", None)
-            if callable(counts):
-                summary.update(counts())
+        for service in self.context.services.counters():
+            summary.update(service.run_summary())
         return summary
 
 

@@ -2,11 +2,12 @@
 
 A package registers a starter in the ``cell.services`` entry-point group (``zones =
 "skills.zone.service:start"``). `Station.build` calls every starter once, after the devices are built
-and before the trees, with the station's `TreeContext`: its clock, devices and services (the station
-config, alarms, events, telemetry, and ``pollers``, the list of callables the station runs at the
-start of every tick). A starter that has nothing to do for this station (no ``[zones]`` table) returns
-at once; one that finds a bad configuration raises `ConfigError` with the file and line, and the
-station does not start.
+and before the trees, with the station's `TreeContext`: its clock, devices and `cell.services.Services`
+(the station config, alarms, events, telemetry, and ``pollers``, the list of callables the station
+runs at the start of every tick). A starter keeps what it made in ``services.plugins`` under its name
+(the core knows it only as ``object``, and as `RunCounts` if it has ``run_summary()``). A starter that
+has nothing to do for this station (no ``[zones]`` table) returns at once; one that finds a bad
+configuration raises `ConfigError` with the file and line, and the station does not start.
 """
 
 from __future__ import annotations

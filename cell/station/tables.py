@@ -29,6 +29,7 @@ from devices.params import ConfigError, ConfigErrors, Params
 if TYPE_CHECKING:
     from cell.errors import SourceError
     from cell.tree.document import TreeDocument
+    from cell.tree.node import Node
     from cell.tree.registry import NodeRegistry
     from cell.tree.xmlfile import Element
 
@@ -157,13 +158,13 @@ class StationTables:
         return str(self.params._path) if self.params is not None and self.params._path is not None else None
 
 
-def station_table(node: Any, table: Table[T]) -> T:
+def station_table(node: Node, table: Table[T]) -> T:
     """The typed `table` of the station `node` runs in (parsed at build). Outside a station an optional
     table reads as empty (the skill's defaults); a required one is a `NodeError`."""
     from cell.tree.node import NodeError
 
-    station = node.ctx.services.get("station")
-    tables: StationTables | None = getattr(station, "tables", None)
+    station = node.ctx.services.station
+    tables = station.tables if station is not None else None
     if tables is None:
         if table.required:
             raise NodeError(node, f"this skill needs a station with a [{table.name}] table ({table.description})")

@@ -686,28 +686,5 @@ def is_library(doc: TreeDocument) -> bool:
     return not doc.main_id and len(doc.trees) > 1
 
 
-def check_document(doc: TreeDocument, registry: NodeRegistry, options: BuildOptions) -> None:
-    """`build_tree` for a file with a main tree; for a subtree library, build every tree in it.
-
-    A library's trees read what their callers remap into them, so their data flow is not checked alone
-    (pass 3 runs where they are used); every definition and every instantiation is. Each problem is
-    reported once, however many trees share the element.
-    """
-    if not is_library(doc) or options.tree_id is not None:
-        build_tree(doc, registry, options)
-        return
-    lines: dict[str, SourceError] = {}
-    for tree_id in doc.trees:
-        try:
-            build_tree(doc, registry, BuildOptions(
-                context=options.context, initial=options.initial, device_roles=options.device_roles,
-                substitutions=options.substitutions, tree_id=tree_id, check_flow=False))
-        except SourceErrors as exc:
-            for error in exc.errors:
-                lines.setdefault(error.format(), error)
-    if lines:
-        raise SourceErrors(lines.values())
-
-
 __all__ = ["STR", "BuildOptions", "DefinitionProblems", "NodeError", "build_tree", "check_data_flow",
-           "check_definitions", "check_document", "is_library"]
+           "check_definitions", "is_library"]

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from py_trees.behaviour import Behaviour
 
+from cell.services import Services
 from cell.tree.ports import STR, DevicePort, Port
 from cell.tree.script_errors import ScriptError
 from cell.tree.status import FAILURE, IDLE, RUNNING, SKIPPED, SUCCESS, Status, TickResult
@@ -56,22 +57,13 @@ class PortError(NodeError):
 
 @dataclass
 class TreeContext:
-    """What a tree's nodes share: the station clock, the devices by role, station services.
-
-    `services` carries application objects a skill may look up by name (``alarms``, ``records``,
-    ``station``, ``world``); the core does not know their types.
-    """
+    """What a tree's nodes share: the station clock, the devices by role, the station's `Services`
+    (typed: ``ctx.services.records``, ``.alarms``, ``.station`` ...; all None outside a station)."""
 
     clock: Clock
     devices: Mapping[str, Any] = field(default_factory=dict)
-    services: dict[str, Any] = field(default_factory=dict)
+    services: Services = field(default_factory=Services)
     enums: dict[str, int] = field(default_factory=dict)
-
-    def service(self, name: str) -> Any:
-        try:
-            return self.services[name]
-        except KeyError:
-            raise NodeError(None, f"this tree runs without the '{name}' service (run it in a station)") from None
 
 
 class Binding:
@@ -342,7 +334,7 @@ class Node(Behaviour):
             try:
                 self.terminate(IDLE)
             except Exception as exc:
-                alarms = self.ctx.services.get("alarms")
+                alarms = self.ctx.services.alarms
                 if alarms is not None:
                     alarms.raise_alarm(self.path, f"terminate raised {type(exc).__name__}: {exc}",
                                        code="halt_failed", alarm_class="abort")

@@ -6,19 +6,17 @@ to its code, and implements py-trees' lifecycle: ``setup()`` (one-off checks of 
 raise `NodeError` and nothing starts), ``initialise()`` (start: send the goal), ``update()`` (poll,
 never block), ``terminate(new_status)`` (``new_status is INVALID``: halted, stop what runs in the
 outside world). It reaches its devices through ``self.device[name]`` and station services (alarms,
-events, station config, part records) through ``self.ctx``; never through module globals.
+events, station config, part records) through ``self.ctx.services`` (`cell.services.Services`, typed);
+never through module globals.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from cell.tree.node import Action, Condition, Node, NodeError
 from cell.tree.status import FAILURE, Status
 from devices.base import DeviceFault
-
-if TYPE_CHECKING:
-    from cell.alarms import AlarmLog, EventLog
 
 
 class SkillBase(Node):
@@ -35,17 +33,17 @@ class SkillBase(Node):
 
     def station_table(self, name: str) -> Any:
         """A table of the station file (`devices.params.Params`), or None outside a station."""
-        station = self.ctx.services.get("station")
+        station = self.ctx.services.station
         return station.table(name) if station is not None else None
 
     def log(self, message: str, kind: str = "info") -> None:
-        events: EventLog | None = self.ctx.services.get("events")
+        events = self.ctx.services.events
         if events is not None:
             events.log(self.path, message, kind)
 
     def raise_alarm(self, source: str, reason: str, *, code: str = "fault", alarm_class: str = "abort",
                     **data: Any) -> None:
-        alarms: AlarmLog | None = self.ctx.services.get("alarms")
+        alarms = self.ctx.services.alarms
         if alarms is not None:
             alarms.raise_alarm(source, reason, code=code, alarm_class=alarm_class, node=self.path, **data)
         self.log(f"alarm {source}: {reason}", "alarm")

@@ -15,7 +15,7 @@ topic ``ibvs``; a lost track, a diverging error or too many iterations fail with
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
@@ -134,7 +134,7 @@ class IBVSAlign(ProcedureSkill):
         self.set_output("iteration", command.iteration)
         if math.isfinite(command.error_norm_px):
             self.set_output("error_px", command.error_norm_px)
-        telemetry: Any = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         if telemetry is None:
             return
         ex, ey = command.error_px

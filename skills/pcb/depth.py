@@ -54,7 +54,7 @@ class LaserDepth(ProcedureSkill):
     def setup(self, **kwargs: object) -> None:
         super().setup()
         ee = end_effector(self)
-        if self.ctx.services.get("station") is None:
+        if self.ctx.services.station is None:
             return
         if ee.laser is None:
             raise NodeError(self, "the station has no laser calibration: set [calibration] laser = \"FILE.json\" "
@@ -117,7 +117,7 @@ class LaserDepth(ProcedureSkill):
             self.set_output(name, value)
         self.publish("laser", node=self.path, depth_mm=reading.depth_mm, surface_z_mm=surface,
                      separation_px=reading.separation_px, line_residual_px=reading.line_residual_px)
-        telemetry = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         if telemetry is not None and telemetry.active:
             telemetry.publish("frame", camera=str(getattr(camera, "name", "camera")), image=image,
                               timestamp=self.clock.now(), seq=0,

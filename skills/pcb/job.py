@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cell.records import PartRecord
+from cell.records import PartRecord, PartRecords
 from cell.station.tables import Table, station_table
 from cell.tree.node import NodeError
 from cell.tree.ports import FLOAT, FLOATS, INT, STR, DevicePort, InOutPort, OutputPort
@@ -153,11 +153,11 @@ class NextComponent(Skill):
         index = self.get_input("index") if self.has_input("index") else 0
         if index < 0:
             raise NodeError(self, f"index {index} is negative: set it to 0 when a board arrives")
-        records = self.ctx.services.get("records")
+        records = self.ctx.services.records
         open_record = self.open_record(records)
-        if open_record is not None:
+        if open_record is not None and records is not None:   # a record is only open in a run that keeps them
             if 0 < index <= len(todo) and (open_record.data or {}).get("ref") == todo[index - 1].ref:
-                return self.resume(job, todo, index, open_record)
+                return self.resume(records, job, todo, index, open_record)
             # The component it began belongs to a job that started over: a board taken away.
             self.interrupt(records, open_record, "its board's job started over (the board left the fixture)")
         if index >= len(todo):
@@ -170,10 +170,10 @@ class NextComponent(Skill):
         self.log(f"component {index}/{len(todo)}: {c.ref} ({c.package}) expected at ({x:.2f}, {y:.2f}) mm")
         return SUCCESS
 
-    def resume(self, job: BoardJob, todo: Sequence[BoardComponent], index: int, record: PartRecord) -> Status:
+    def resume(self, records: PartRecords, job: BoardJob, todo: Sequence[BoardComponent], index: int,
+               record: PartRecord) -> Status:
         """The component `record` belongs to, again, after a halt cut it short."""
         c = todo[index - 1]
-        records = self.ctx.services["records"]
         gripper = self.device.get("gripper")
         on_nozzle = bool(gripper.part_detected()) if gripper is not None else False
         how = resumption(record.last_step, on_nozzle)
@@ -194,21 +194,21 @@ class NextComponent(Skill):
         self.output(job, c, part_id, index, len(todo), how.after)
         return SUCCESS
 
-    def open_record(self, records: Any) -> PartRecord | None:
+    def open_record(self, records: PartRecords | None) -> PartRecord | None:
         """The record this skill began last, if it is still in progress in this run."""
         if records is None or not self.has_input("part_id"):
             return None
         part_id = self.get_input("part_id")
         return next((p for p in records.parts(run_id=records.run_id, status="in_progress") if p.id == part_id), None)
 
-    def interrupt(self, records: Any, record: PartRecord, why: str) -> None:
+    def interrupt(self, records: PartRecords, record: PartRecord, why: str) -> None:
         """Close `record` as interrupted: its last step and place stay what they were."""
         records.step(record.id, "interrupted", location=record.location, reason=why)
         # The station works on one component at a time, so the run's only open record is this one.
         records.interrupt_open()
         self.log(f"part record {record.id} ({(record.data or {}).get('ref')}) interrupted: {why}", "warning")
 
-    def begin(self, records: Any, job: BoardJob, c: BoardComponent, **extra: Any) -> str:
+    def begin(self, records: PartRecords | None, job: BoardJob, c: BoardComponent, **extra: Any) -> str:
         if records is None:
             return c.ref
         x, y = job.nominal_xy(c)

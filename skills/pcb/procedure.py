@@ -179,7 +179,7 @@ class ProcedureSkill(Skill):
             yield from self.move(robot, Pose(x, y, z, here.rx, here.ry, here.rz), f"{what} (down)", speed)
 
     def publish(self, topic: str, **payload: Any) -> None:
-        telemetry = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         if telemetry is not None:
             telemetry.publish(topic, **payload)
 

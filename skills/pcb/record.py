@@ -22,7 +22,7 @@ VERDICTS = ("removed", "failed")
 def _commit(skill: Skill, action: str, *args: Any, **kwargs: Any) -> None:
     """`records.<action>(...)`, when the station keeps records; a record that is not in progress (a
     tree tried without NextComponent) is a warning, not a reason to stop the station."""
-    records = skill.ctx.services.get("records")
+    records = skill.ctx.services.records
     if records is None:
         return
     try:
@@ -87,7 +87,7 @@ class RecordComponent(Skill):
             data["failure"] = failure
         _commit(self, "finish", self.get_input("part_id"), verdict=verdict, reasons=reasons, destination=destination,
                 **data)
-        telemetry = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         if telemetry is not None:
             telemetry.publish("part", part_id=self.get_input("part_id"), step=verdict, location=destination)
         if failure:

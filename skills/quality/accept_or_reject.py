@@ -62,7 +62,7 @@ class AcceptOrReject(Skill):
         self.problem: str | None = None
 
     def setup(self, **kwargs: Any) -> None:
-        if self.ctx.services.get("station") is None:
+        if self.ctx.services.station is None:
             return
         self.storage = station_storage(self)
         if (self.storage.full_signal or self.storage.empty_signal) and "io" not in self.device:
@@ -126,13 +126,13 @@ class AcceptOrReject(Skill):
         if storage.empty_signal is not None and self._signal(storage.empty_signal):
             count = 0
         else:
-            records = self.ctx.services.get("records")
+            records = self.ctx.services.records
             stored = [p for p in records.parts(status="done") if (p.destination or "").startswith("storage:")] \
                 if records is not None else []
             if not stored:
                 return used
             last = max(stored, key=lambda p: (p.finished_wall or 0.0, p.id))
-            count = int(last.destination.split(":", 1)[1]) + 1
+            count = int((last.destination or "").split(":", 1)[1]) + 1
         if count != used:
             self.log(f"taking up the pallet where it was: {count} of {storage.slots} slots filled")
             self.set_output("slots_used", count)
@@ -143,13 +143,13 @@ class AcceptOrReject(Skill):
         self.set_output("destination", destination)
         if via is not None:
             self.set_output("via", via)
-        records = self.ctx.services.get("records")
+        records = self.ctx.services.records
         if records is not None and part_id:
             try:
                 records.step(part_id, "routed", location="gripper", destination=destination)
             except CellError as exc:
                 self.log(f"part record: {exc}", "warning")
-        telemetry = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         if telemetry is not None:
             telemetry.publish("part", part_id=part_id, step="routed", location="gripper", destination=destination)
         self.log(f"{part_id or 'part'} -> {destination}")

@@ -79,7 +79,7 @@ class LocatePart(PhotoSkill):
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
-        if self.ctx.services.get("station") is not None:
+        if self.ctx.services.station is not None:
             self.parts = station_parts(self)
             if self.calibration is not None and self.calibration.plane.mirrored():
                 raise NodeError(self, f"[calibration.{self.calibration.camera}] maps the image to its own axes, not "
@@ -168,7 +168,7 @@ class LocatePart(PhotoSkill):
             part_id = records.begin(part_type=name, location="feeder", step="seen")
             records.step(part_id, self.get_input("record_step") or "located", location="feeder", located=located)
         self.set_output("part_id", part_id)
-        telemetry = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         if telemetry is not None:
             telemetry.publish("located", part_id=part_id, part=name, x_mm=found.x_mm, y_mm=found.y_mm,
                               angle_deg=found.angle_deg, score=found.score, camera=frame.camera)

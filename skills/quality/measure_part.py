@@ -50,7 +50,7 @@ class MeasurePart(PhotoSkill):
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
-        if self.ctx.services.get("station") is not None:
+        if self.ctx.services.station is not None:
             self.parts = station_parts(self)
 
     def work(self, image: Any, calibration: CameraPlane) -> Measurement:
@@ -84,7 +84,7 @@ class MeasurePart(PhotoSkill):
         self.set_output("reasons", list(m.reasons))
         self.set_output("measurement", data)
         self.set_output("part", m.part or UNKNOWN)
-        telemetry = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         if telemetry is not None:
             values = {k: v for k, v in (("width_mm", m.width_mm), ("height_mm", m.height_mm)) if v is not None}
             values.update({f"hole{i}_diameter_mm": h.diameter_mm for i, h in enumerate(m.holes)})

@@ -30,13 +30,13 @@ class _PartSkill(Skill):
         return str(self.get_input("part_id")) if self.has_input("part_id") else ""
 
     def publish(self, step: str, location: str, **extra: Any) -> None:
-        telemetry = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         if telemetry is not None:
             telemetry.publish("part", part_id=self.part_id(), step=step, location=location, **extra)
 
     def record(self, action: str, *args: Any, **kwargs: Any) -> bool:
         """Call `records.<action>`; False (and a warning) when there is no such part in progress."""
-        records = self.ctx.services.get("records")
+        records = self.ctx.services.records
         if records is None:
             return True
         try:

@@ -14,7 +14,7 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 from cell.station.tables import Table
-from cell.telemetry import Overlay, Telemetry
+from cell.telemetry import Overlay
 from cell.tree.ports import INT, STR, DevicePort, InputPort, Port
 from cell.tree.skill import Skill
 from cell.tree.status import RUNNING, Status
@@ -54,7 +54,7 @@ class PhotoSkill(Skill):
 
     def setup(self, **kwargs: Any) -> None:
         # Read the calibration now, so a bad file stops the station before anything moves.
-        if "camera" in self.device and self.ctx.services.get("station") is not None:
+        if "camera" in self.device and self.ctx.services.station is not None:
             self.calibration = camera_plane(self, self.camera_role())
 
     def camera_role(self) -> str:
@@ -149,14 +149,14 @@ class PhotoSkill(Skill):
 
     # -- shared helpers ---------------------------------------------------------------------------
     def publish_frame(self, frame: Frame, overlays: list[Overlay]) -> None:
-        telemetry: Telemetry | None = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         if telemetry is not None:
             telemetry.publish("frame", camera=frame.camera, image=frame.image, timestamp=frame.timestamp,
                               seq=frame.seq, overlays=overlays)
 
     def telemetry_active(self) -> bool:
-        telemetry: Telemetry | None = self.ctx.services.get("telemetry")
+        telemetry = self.ctx.services.telemetry
         return telemetry is not None and telemetry.active
 
     def records(self) -> Any:
-        return self.ctx.services.get("records")
+        return self.ctx.services.records

@@ -38,7 +38,7 @@ class StoredPart(Skill):
         self.storage: StationStorage | None = None
 
     def setup(self, **kwargs: Any) -> None:
-        if self.ctx.services.get("station") is not None:
+        if self.ctx.services.station is not None:
             self.storage = station_storage(self)
 
     def update(self) -> Status:

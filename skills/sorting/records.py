@@ -9,7 +9,6 @@ tick``) skips the write and says so in the event log: the records are the statio
 from __future__ import annotations
 
 import sqlite3
-from typing import Any
 
 from cell.errors import CellError
 from cell.tree.ports import STR, InOutPort, InputPort
@@ -38,7 +37,7 @@ class RecordPart(Skill):
         action = self.get_input("action")
         if action not in ACTIONS:
             return self.fail(f"action must be one of {', '.join(ACTIONS)}, got {action!r}")
-        records: Any = self.ctx.services.get("records")
+        records = self.ctx.services.records
         if records is None:
             self.log(f"no part records in this run: {action} not recorded")
             if action == "begin":

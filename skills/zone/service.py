@@ -22,7 +22,7 @@ Per tick and zone, after the machines' poll:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, MutableMapping
+from collections.abc import Mapping, MutableMapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -283,7 +283,7 @@ def _device(spec: ZoneSpec, key: str, role: str, devices: Mapping[str, Any], kin
 def start(context: TreeContext) -> None:
     """The ``zones`` station service (entry point in ``cell.services``): started when the station is
     built, whatever its tree is, for a station with a ``[zones]`` table."""
-    station = context.services.get("station")
+    station = context.services.station
     if station is not None and station.table("zones").data:
         zone_service_for(context)
 
@@ -292,22 +292,20 @@ def zone_service_for(context: TreeContext) -> ZoneService:
     """The station's zone service, made on first use from its ``[zones]`` table (checked against the
     line when the station runs in one) and added to the station's pollers."""
     services = context.services
-    service = services.get("zones")
+    service = services.plugins.get("zones")
     if isinstance(service, ZoneService):
         return service
-    station = services.get("station")
-    pollers: list[Callable[[float], None]] | None = services.get("pollers")
+    station, pollers, line = services.station, services.pollers, services.line
     if station is None or pollers is None:
         raise LookupError("zone skills need a station ([zones] table, pollers): run the tree in one")
-    line = services.get("line")
-    tick_s = line.tick_s if line is not None else 1.0 / float(getattr(station, "tick_hz", 50.0))
+    tick_s = line.tick_s if line is not None else 1.0 / station.tick_hz
     specs = read_zones(station.table("zones"), tick_s=tick_s)
-    service = ZoneService.build(specs, context.devices, context.clock, alarms=services.get("alarms"),
-                                events=services.get("events"), telemetry=services.get("telemetry"))
+    service = ZoneService.build(specs, context.devices, context.clock, alarms=services.alarms,
+                                events=services.events, telemetry=services.telemetry)
     if line is not None:
         for spec in specs.values():
             check_zone_against_line(spec, line.station, line)
-    services["zones"] = service
+    services.plugins["zones"] = service
     pollers.append(service.poll)
     _guard_robots(service, context.devices)
     return service

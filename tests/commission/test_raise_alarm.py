@@ -9,8 +9,8 @@ import pytest
 from cell.alarms import AlarmLog
 from cell.clock import SimClock
 from cell.errors import SourceErrors
-from cell.tree.builder import BuildOptions, build_tree
-from cell.tree.document import load_document
+from cell.services import Services
+from cell.tree.loader import load_tree
 from cell.tree.node import TreeContext
 from cell.tree.registry import NodeRegistry
 from cell.tree.status import FAILURE, RUNNING, SUCCESS
@@ -23,8 +23,7 @@ def tree(tmp_path: Path, body: str) -> tuple[Tree, AlarmLog, SimClock]:
                     '</BehaviorTree></root>', encoding="utf-8")
     clock = SimClock(0.01)
     alarms = AlarmLog(clock.now)
-    built = build_tree(load_document(path), NodeRegistry.default(),
-                       BuildOptions(context=TreeContext(clock=clock, services={"alarms": alarms})))
+    built = load_tree(path, NodeRegistry.default(), TreeContext(clock=clock, services=Services(alarms=alarms)))
     return built, alarms, clock
 
 
@@ -67,9 +66,9 @@ def test_wait_timeout_raises_the_named_alarm(tmp_path: Path) -> None:
     alarms = AlarmLog(clock.now)
     robot = SimUR5(clock)
     robot.connect(1.0)
-    built = build_tree(load_document(path), NodeRegistry.default(), BuildOptions(
-        context=TreeContext(clock=clock, devices={"io": robot}, services={"alarms": alarms}),
-        device_roles={"io": type(robot)}))
+    built = load_tree(path, NodeRegistry.default(),
+                      TreeContext(clock=clock, devices={"io": robot}, services=Services(alarms=alarms)),
+                      device_roles={"io": type(robot)})
     results = []
     for _ in range(100):
         results.append(built.tick())
@@ -94,9 +93,9 @@ def test_wait_without_timeout_alarm_raises_none(tmp_path: Path) -> None:
     alarms = AlarmLog(clock.now)
     robot = SimUR5(clock)
     robot.connect(1.0)
-    built = build_tree(load_document(path), NodeRegistry.default(), BuildOptions(
-        context=TreeContext(clock=clock, devices={"io": robot}, services={"alarms": alarms}),
-        device_roles={"io": type(robot)}))
+    built = load_tree(path, NodeRegistry.default(),
+                      TreeContext(clock=clock, devices={"io": robot}, services=Services(alarms=alarms)),
+                      device_roles={"io": type(robot)})
     for _ in range(20):
         if built.tick() is not RUNNING:
             break

@@ -9,11 +9,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cell.clock import SimClock
 from cell.records import PartRecords
 from cell.station.config import load_station_config
 from cell.station.runtime import Station, StationOptions
-from cell.tree.builder import BuildOptions, build_tree
-from cell.tree.document import load_document
+from cell.tree.loader import load_tree
 from cell.tree.node import Node
 from cell.tree.registry import NodeRegistry
 from cell.tree.status import RUNNING, TickResult
@@ -80,8 +80,8 @@ class PcbStation:
         """Another tree on this station's devices and services, built and set up as the station does."""
         path = folder / "other.xml"
         path.write_text(xml, encoding="utf-8")
-        tree = build_tree(load_document(path), self.station.registry, BuildOptions(
-            context=self.station.context, device_roles={r: type(d) for r, d in self.station.devices.items()}))
+        tree = load_tree(path, self.station.registry, self.station.context,
+                         device_roles={r: type(d) for r, d in self.station.devices.items()})
         tree.setup()
         return tree
 
@@ -106,10 +106,10 @@ class PcbStation:
 
 def open_station(toml: Path, *, seed: int = 1, blackboard: dict[str, Any] | None = None) -> PcbStation:
     config = load_station_config(toml)
-    station = Station(config, NodeRegistry.default(), StationOptions(sim=True, seed=seed,
+    clock = SimClock(1.0 / config.tick_hz)
+    records = PartRecords(toml.parent / "parts.sqlite", config.name, clock=clock, sim=True)
+    station = Station(config, NodeRegistry.default(), StationOptions(sim=True, seed=seed, clock=clock, records=records,
                                                                      blackboard=blackboard or {}))
-    records = PartRecords(toml.parent / "parts.sqlite", config.name, clock=station.clock, sim=True)
-    station.context.services["records"] = records
     try:
         station.build()
         station.connect()

@@ -61,7 +61,7 @@ class Cell:
         self.clock = SimClock(0.02)
         self.records = PartRecords(tmp_path / "unit.sqlite", "unit", clock=self.clock, sim=True)
         self.station = Station(config, registry, StationOptions(sim=True, clock=self.clock,
-                                                                services={"records": self.records}))
+                                                                records=self.records))
         self.station.build()
         acting = read_acting_trees(config, load_document(config.tree_path))
         self.controller = StationController(self.station, acting_ids=acting, policy=read_alarm_policy(config),

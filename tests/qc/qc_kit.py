@@ -5,13 +5,15 @@ every tick."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from cell.clock import SimClock
 from cell.records import PartRecord, PartRecords
-from cell.station.config import shipped_trees_dir
+from cell.station.config import load_station_config, shipped_trees_dir
 from cell.station.runtime import Station, StationOptions
+from cell.tree.registry import NodeRegistry
 from cell.tree.status import RUNNING, TickResult
 from devices.sim.qc_world import QCCellWorld
 
@@ -57,14 +59,23 @@ class Cell:
         return next((p.last_step for p in self.parts() if p.id == part_id), None)
 
 
+def station_with_records(station: str | Path, db: Path, options: StationOptions) -> tuple[Station, PartRecords]:
+    """The station built as a run builds it: its part records (in `db`) handed in with its options."""
+    config = load_station_config(station)
+    clock = options.clock or SimClock(1.0 / config.tick_hz)
+    records = PartRecords(db, config.name, clock=clock, sim=options.sim)
+    built = Station(config, NodeRegistry.default(), replace(options, clock=clock, records=records))
+    built.build()
+    return built, records
+
+
 def open_cell(tmp_path: Path, *, seed: int = 1, parts: int = 0, **sim: Any) -> Cell:
     """The shipped qc_station on its simulated cell, connected, with records in `tmp_path`."""
     overrides: dict[str, Any] = dict(sim)
     if parts:
         overrides["parts"] = parts
-    station = Station.open("qc_station", options=StationOptions(sim=True, seed=seed, sim_overrides=overrides))
-    records = PartRecords(tmp_path / f"qc-{seed}.sqlite", "qc_station", clock=station.clock, sim=True)
-    station.context.services["records"] = records
+    station, records = station_with_records("qc_station", tmp_path / f"qc-{seed}.sqlite",
+                                            StationOptions(sim=True, seed=seed, sim_overrides=overrides))
     station.connect()
     cell = Cell(station, records)
 

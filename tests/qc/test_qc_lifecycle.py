@@ -31,10 +31,10 @@ class Daemon:
     """qc_station on its simulated cell under the daemon's controller, ticked by the test."""
 
     def __init__(self, tmp_path: Path, *, parts: int = 2) -> None:
+        clock = SimClock(0.02)
+        self.records = PartRecords(tmp_path / "qc.sqlite", "qc_station", clock=clock, sim=True)
         self.station = Station.open("qc_station", options=StationOptions(
-            sim=True, seed=3, clock=SimClock(0.02), sim_overrides={"parts": parts, "defect_rate": 0.0}))
-        self.records = PartRecords(tmp_path / "qc.sqlite", "qc_station", clock=self.station.clock, sim=True)
-        self.station.context.services["records"] = self.records
+            sim=True, seed=3, clock=clock, sim_overrides={"parts": parts, "defect_rate": 0.0}, records=self.records))
         config = self.station.config
         acting = read_acting_trees(config, load_document(config.tree_path))
         self.controller = StationController(self.station, acting_ids=acting, policy=read_alarm_policy(config),

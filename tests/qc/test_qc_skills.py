@@ -6,10 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from qc_kit import Cell, all_done, station_copy
+from qc_kit import Cell, all_done, station_copy, station_with_records
 
 from cell.errors import SourceErrors
-from cell.records import PartRecords
 from cell.station.runtime import Station, StationOptions
 from cell.tree.status import FAILURE
 from devices.params import ConfigError
@@ -42,9 +41,8 @@ def test_a_flange_camera_scale_without_its_place_in_the_robot_frame_is_refused(t
 
 
 def _cell(tmp_path: Path, toml: Path, parts: int = 1) -> Cell:
-    station = Station.open(toml, options=StationOptions(sim=True, seed=4, sim_overrides={"parts": parts}))
-    records = PartRecords(tmp_path / "r.sqlite", "qc_station", clock=station.clock, sim=True)
-    station.context.services["records"] = records
+    station, records = station_with_records(toml, tmp_path / "r.sqlite",
+                                            StationOptions(sim=True, seed=4, sim_overrides={"parts": parts}))
     station.connect()
     return Cell(station, records)
 

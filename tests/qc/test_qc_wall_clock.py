@@ -28,10 +28,9 @@ def test_a_locate_on_a_wall_clock_runs_off_the_tick_and_leaves_no_thread(tmp_pat
 
     monkeypatch.setattr(photo, "VisionJob", Recorded)
     clock = WallClock(0.02)
-    station = Station.open("qc_station", options=StationOptions(sim=True, seed=2, clock=clock,
-                                                                sim_overrides={"parts": 1}))
     records = PartRecords(tmp_path / "wall.sqlite", "qc_station", clock=clock, sim=True)
-    station.context.services["records"] = records
+    station = Station.open("qc_station", options=StationOptions(sim=True, seed=2, clock=clock, records=records,
+                                                                sim_overrides={"parts": 1}))
     station.connect()
     names: set[str] = set()
     try:

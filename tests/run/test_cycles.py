@@ -8,8 +8,8 @@ from pathlib import Path
 from cell.alarms import AlarmLog
 from cell.clock import SimClock
 from cell.run.cycles import CycleWatch
-from cell.tree.builder import BuildOptions, build_tree
-from cell.tree.document import load_document
+from cell.services import Services
+from cell.tree.loader import load_tree
 from cell.tree.node import Action, TreeContext
 from cell.tree.ports import INT, STR, InputPort
 from cell.tree.registry import NodeRegistry
@@ -38,7 +38,9 @@ class Step(Action):
         if self.get_input("result") == "SUCCESS":
             return SUCCESS
         if self.get_input("alarm"):
-            self.ctx.services["alarms"].raise_alarm("disk", "no space left on device", code=self.get_input("alarm"))
+            alarms = self.ctx.services.alarms
+            assert alarms is not None
+            alarms.raise_alarm("disk", "no space left on device", code=self.get_input("alarm"))
         self.feedback_message = "step failed"
         return FAILURE
 
@@ -51,8 +53,7 @@ def _tree(tmp_path: Path, body: str) -> tuple[Tree, SimClock, AlarmLog, CycleWat
     registry.register(Step)
     clock = SimClock(0.01)
     alarms = AlarmLog(clock.now)
-    tree = build_tree(load_document(path), registry, BuildOptions(context=TreeContext(
-        clock=clock, services={"alarms": alarms})))
+    tree = load_tree(path, registry, TreeContext(clock=clock, services=Services(alarms=alarms)))
     return tree, clock, alarms, CycleWatch(tree, alarms)
 
 

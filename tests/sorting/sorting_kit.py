@@ -7,12 +7,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cell.alarms import Alarm
+from cell.alarms import Alarm, AlarmLog
+from cell.clock import SimClock
 from cell.records import PartRecords
+from cell.services import Services
 from cell.station.config import StationConfig, load_station_config
 from cell.station.runtime import Station, StationOptions
-from cell.tree.builder import BuildOptions, build_tree
 from cell.tree.document import load_document
+from cell.tree.loader import load_tree
 from cell.tree.node import TreeContext
 from cell.tree.registry import NodeRegistry
 from cell.tree.status import RUNNING, TickResult
@@ -37,10 +39,10 @@ def run_line(tmp_path: Path, *, parts: int, seed: int = 7, before: Callable[[Sor
              max_sim_s: float = 600.0, overrides: dict[str, Any] | None = None) -> LineRun:
     """Run the shipped sorting_line station on its simulated world until the world says it is done."""
     config = load_station_config(STATION)
+    clock = SimClock(1.0 / config.tick_hz)
+    records = PartRecords(tmp_path / f"records-{seed}-{parts}.sqlite", config.name, clock=clock, sim=True)
     station = Station(config, NodeRegistry.default(), StationOptions(
-        sim=True, seed=seed, sim_overrides={"parts": parts, **(overrides or {})}))
-    records = PartRecords(tmp_path / f"records-{seed}-{parts}.sqlite", config.name, clock=station.clock, sim=True)
-    station.context.services["records"] = records
+        sim=True, seed=seed, clock=clock, sim_overrides={"parts": parts, **(overrides or {})}, records=records))
     try:
         station.build()
         world = station.world
@@ -61,13 +63,13 @@ def station_config() -> StationConfig:
 
 
 def skill_tree(xml_body: str, devices: dict[str, Any], station: StationConfig, clock: Any,
-               services: dict[str, Any] | None = None, initial: dict[str, Any] | None = None) -> Tree:
+               alarms: AlarmLog | None = None, initial: dict[str, Any] | None = None) -> Tree:
     """A one-tree document around `xml_body`, built with the default registry against `devices`."""
     text = f'<root BTCPP_format="4" main_tree_to_execute="Main"><BehaviorTree ID="Main">{xml_body}</BehaviorTree></root>'
     doc = load_document(ROOT / "trees" / "_test_.xml", text=text)
-    ctx = TreeContext(clock=clock, devices=devices, services={"station": station, **(services or {})})
-    tree = build_tree(doc, NodeRegistry.default(), BuildOptions(
-        context=ctx, initial=initial or {}, device_roles={role: type(dev) for role, dev in devices.items()}))
+    ctx = TreeContext(clock=clock, devices=devices, services=Services(station=station, alarms=alarms))
+    tree = load_tree(doc, NodeRegistry.default(), ctx, initial=initial,
+                     device_roles={role: type(dev) for role, dev in devices.items()})
     tree.setup()
     return tree
 

@@ -123,7 +123,7 @@ def test_a_silent_slave_fails_tell_slave_with_an_alarm_naming_unit_and_function(
     alarms = AlarmLog(clock.now)
     # A long skill timeout, so it is the bus's own bounded retries that end the wait.
     tree = skill_tree('<TellSlave slave="conveyor_1" pose="ready" timeout_ms="600000"/>', {"slave_bus": bus},
-                      station_config(), clock, {"alarms": alarms})
+                      station_config(), clock, alarms=alarms)
     assert tick_until_done(tree, clock, _wall_tick) is FAILURE
     (alarm,) = alarms.active()
     assert alarm.source == "slave_bus.conveyor_1" and alarm.alarm_class == "hold"
@@ -135,7 +135,7 @@ def test_waiting_for_an_object_that_never_comes_is_bounded(line_bus: tuple[SimCl
     clock, line, bus = line_bus
     alarms = AlarmLog(clock.now)
     tree = skill_tree('<WaitSlaveObject slave="conveyor_2" timeout_ms="500"/>', {"slave_bus": bus},
-                      station_config(), clock, {"alarms": alarms})
+                      station_config(), clock, alarms=alarms)
     assert tick_until_done(tree, clock, _wall_tick) is FAILURE
     assert clock.now() >= 0.5
     (alarm,) = alarms.active()
@@ -143,7 +143,7 @@ def test_waiting_for_an_object_that_never_comes_is_bounded(line_bus: tuple[SimCl
     # And it passes once the sensor sees one.
     line.arms[2].sim_set_proximity(True)
     tree = skill_tree('<WaitSlaveObject slave="conveyor_2" timeout_ms="600000"/>', {"slave_bus": bus},
-                      station_config(), clock, {"alarms": alarms})
+                      station_config(), clock, alarms=alarms)
     assert tick_until_done(tree, clock, _wall_tick) is SUCCESS
 
 

@@ -47,7 +47,7 @@ def test_a_silent_slave_raises_an_alarm_that_says_whose_fault_it_is(
     line.sim_silence(2)
     alarms = AlarmLog(clock.now)
     tree = skill_tree('<TellSlave slave="conveyor_2" pose="ready" timeout_ms="600000"/>', {"slave_bus": bus},
-                      station_config(), clock, {"alarms": alarms})
+                      station_config(), clock, alarms=alarms)
     assert tick_until_done(tree, clock, _wall_tick) is FAILURE
     (alarm,) = alarms.active()
     assert alarm.source == "slave_bus.conveyor_2" and alarm.alarm_class == "hold"

@@ -46,12 +46,12 @@ class QCLine:
         self.records: dict[str, PartRecords] = {}
         clock = SimClock(0.02)
 
-        def services(key: str, station: StationConfig) -> dict[str, Any]:
+        def records(key: str, station: StationConfig) -> PartRecords:
             self.records[key] = PartRecords(tmp_path / f"{key}.sqlite", station.name, clock=clock, sim=True)
-            return {"records": self.records[key]}
+            return self.records[key]
 
         self.line = Line(load_line_config(LINE), options=LineOptions(
-            sim=True, seed=seed, sim_overrides={"parts": parts}, services=services, blackboard=blackboard or {}))
+            sim=True, seed=seed, sim_overrides={"parts": parts}, records=records, blackboard=blackboard or {}))
         self.line.clock = clock
         self.line.build()
         self.line.connect()
@@ -70,7 +70,7 @@ class QCLine:
         self.ended: dict[str, str] = {}
 
     def side(self, key: str) -> ZoneSide:
-        service = self.line.stations[key].context.services["zones"]
+        service = self.line.stations[key].context.services.plugins["zones"]
         assert isinstance(service, ZoneService)
         return service.side("pick")
 

@@ -38,7 +38,7 @@ class RealLine:
         self.results: dict[str, str] = {}
 
     def side(self, key: str) -> ZoneSide:
-        service = self.line.stations[key].context.services["zones"]
+        service = self.line.stations[key].context.services.plugins["zones"]
         assert isinstance(service, ZoneService)
         return service.side("pick")
 

@@ -125,7 +125,7 @@ class LineHarness:
         return self.line.stations[key]
 
     def zones(self, key: str) -> ZoneService:
-        service = self.station(key).context.services["zones"]
+        service = self.station(key).context.services.plugins["zones"]
         assert isinstance(service, ZoneService)
         return service
 

@@ -11,12 +11,22 @@ from __future__ import annotations
 
 from typing import Any
 
+from cell.records import PartRecords
+from cell.tree.node import NodeError
 from cell.tree.ports import STR, InputPort, OutputPort
 from cell.tree.skill import Skill
 from cell.tree.status import SUCCESS, Status
 
 
-class DaemonTestBegin(Skill):
+class RecordsSkill(Skill):
+    def records(self) -> PartRecords:
+        records = self.ctx.services.records
+        if records is None:
+            raise NodeError(self, "this skill needs the station's part records (run it under the daemon)")
+        return records
+
+
+class DaemonTestBegin(RecordsSkill):
     """Open the record of a new part (committed at once)."""
 
     ASYNC = False
@@ -24,12 +34,12 @@ class DaemonTestBegin(Skill):
              OutputPort("part_id", STR, None, "the new record's id"))
 
     def update(self) -> Status:
-        self.set_output("part_id", self.ctx.service("records").begin(part_type=self.get_input("part_type"),
-                                                                     location="source"))
+        self.set_output("part_id", self.records().begin(part_type=self.get_input("part_type"),
+                                                            location="source"))
         return SUCCESS
 
 
-class DaemonTestStep(Skill):
+class DaemonTestStep(RecordsSkill):
     """One completed step of the part: where it is now."""
 
     ASYNC = False
@@ -37,12 +47,12 @@ class DaemonTestStep(Skill):
              InputPort("location", STR, description="where the part is now"))
 
     def update(self) -> Status:
-        self.ctx.service("records").step(self.get_input("part_id"), self.get_input("step"),
-                                         location=self.get_input("location"))
+        self.records().step(self.get_input("part_id"), self.get_input("step"),
+                            location=self.get_input("location"))
         return SUCCESS
 
 
-class DaemonTestFinish(Skill):
+class DaemonTestFinish(RecordsSkill):
     """The part's fate is known: commit its final record."""
 
     ASYNC = False
@@ -50,8 +60,8 @@ class DaemonTestFinish(Skill):
              InputPort("destination", STR, "place", "where it ended"))
 
     def update(self) -> Status:
-        self.ctx.service("records").finish(self.get_input("part_id"), verdict=self.get_input("verdict"),
-                                           reasons=[], destination=self.get_input("destination"))
+        self.records().finish(self.get_input("part_id"), verdict=self.get_input("verdict"),
+                              reasons=[], destination=self.get_input("destination"))
         return SUCCESS
 
 
