@@ -25,6 +25,8 @@ JSON body (``Content-Type: application/json``):
   ``{"action": "continue"}``, ``{"action": "force", "node": PATH, "result": "FAILURE"}`` (engineer;
   `cell.daemon.debugger`);
 - ``POST /api/reload`` (engineer): check the station's files now; 200 with the reload status;
+- a line daemon (`cell.daemon.line_daemon`) takes ``"station": NAME`` in a command, an acknowledgement,
+  a reload or a test hook: that station alone (else every station);
 - ``POST /api/sim/hook`` ``{"device": "robot", "hook": "protective_stop", "args": []}``: TEST ONLY,
   calls a simulator's ``sim_*`` method; exists only in a daemon started with ``--sim``;
 - ``GET /``: the operator page (static files; it reads the API like any client).
@@ -110,7 +112,7 @@ class Backend(Protocol):
 
     def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]: ...
 
-    def reload_check(self) -> dict[str, Any]: ...
+    def reload_check(self, station: str | None = None) -> dict[str, Any]: ...
 
     def camera_jpeg(self, camera: str) -> bytes | None: ...
 
@@ -370,13 +372,13 @@ class ControlAPI:
         command = body.get("command")
         if not isinstance(command, str):
             raise BadRequest('expected {"command": "start"} (a command name as a string)')
-        return HTTPStatus.OK, self.backend.ask("command", self._origin(request), command=command)
+        return HTTPStatus.OK, self.backend.ask("command", self._origin(request), command=command, **_station(body))
 
     def _ack(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         alarm_id = body.get("id")
         if alarm_id is not None and (isinstance(alarm_id, bool) or not isinstance(alarm_id, int)):
             raise BadRequest('expected {"id": N} with an alarm number, or {} for every alarm')
-        return HTTPStatus.OK, self.backend.ask("ack", self._origin(request), id=alarm_id)
+        return HTTPStatus.OK, self.backend.ask("ack", self._origin(request), id=alarm_id, **_station(body))
 
     def _shelve(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         alarm_id, reason = body.get("id"), body.get("reason")
@@ -419,7 +421,7 @@ class ControlAPI:
 
     def _reload(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         log.info("reload check requested by %s", self._origin(request))
-        return HTTPStatus.OK, self.backend.reload_check()
+        return HTTPStatus.OK, self.backend.reload_check(**_station(body))
 
     def _sim_hook(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         if not self.backend.sim:
@@ -429,7 +431,7 @@ class ControlAPI:
             raise BadRequest("args is a list of values")
         return HTTPStatus.OK, self.backend.ask(
             "sim_hook", self._origin(request), device=str(body.get("device", "")), hook=str(body.get("hook", "")),
-            args=args)
+            args=args, **_station(body))
 
     # -- plumbing -------------------------------------------------------------------------------------------
     @staticmethod
@@ -501,6 +503,16 @@ class StatusCache:
         if generation == self._generation:
             self._cached = (generation, started, value)
         return value
+
+
+def _station(body: dict[str, Any]) -> dict[str, str]:
+    """``{"station": NAME}`` of a request that names one station of a line, else nothing."""
+    station = body.get("station")
+    if station is None:
+        return {}
+    if not isinstance(station, str) or not station:
+        raise BadRequest('"station" is a station\'s name (a string)')
+    return {"station": station}
 
 
 def _parse(raw: bytes) -> dict[str, Any]:

@@ -163,6 +163,9 @@ class HttpProcess:
                 # JSON lines carry text: the picture travels base64-encoded.
                 jpeg = self.backend.camera_jpeg(str(args.get("camera", "")))
                 result = None if jpeg is None else base64.b64encode(jpeg).decode("ascii")
+            elif call == "reload_check":
+                station = args.get("station")
+                result = self.backend.reload_check(str(station) if station is not None else None)
             else:
                 result = getattr(self.backend, str(call))()
             reply: dict[str, Any] = {"id": message.get("id"), "ok": result}
@@ -195,8 +198,8 @@ class _DaemonBackend:
     def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]:
         return dict(self._call("ask", kind=kind, origin=origin, **args))
 
-    def reload_check(self) -> dict[str, Any]:
-        return dict(self._call("reload_check"))
+    def reload_check(self, station: str | None = None) -> dict[str, Any]:
+        return dict(self._call("reload_check", **({"station": station} if station is not None else {})))
 
     def camera_jpeg(self, camera: str) -> bytes | None:
         encoded = self._call("camera_jpeg", camera=camera)

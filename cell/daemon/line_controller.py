@@ -5,8 +5,11 @@ true`` (`cell.scenario.line_process`) run a line through it.
 
 The line's state is the state every station is in; while they differ (one still Holding, the other
 Held) it is none of them, so ``state == Held`` holds once the whole line is Held. A command goes to
-every station (refused if any station refuses it, with that station's reason); a signal starts every
-station's Stop-then-exit sequence, and the line exits once every station would have.
+every station (refused if any station refuses it, with that station's reason), or to the one station
+it names (the others run on); a signal starts every station's Stop-then-exit sequence, and the line
+exits once every station would have. Each station has its own production figures (`cell.daemon.oee`)
+and, under the daemon, its own reload watcher (`cell.daemon.reload`): a new version of one station's
+files is installed when that station rests, whatever the others do.
 """
 
 from __future__ import annotations
@@ -48,9 +51,13 @@ class LineShutdown:
 
 class LineController:
     def __init__(self, stations: dict[str, Station], records: dict[str, PartRecords],
-                 on_state: Callable[[StateChange], None], now: Callable[[], float]) -> None:
+                 on_state: Callable[[StateChange], None], now: Callable[[], float], *,
+                 wall_origin: float | None = None) -> None:
+        """`wall_origin`: the epoch time of station time 0, for each station's shifts and OEE (the
+        daemon's; None: no production figures)."""
         from cell.daemon.acting_trees import read_acting_trees
         from cell.daemon.alarm_policy import read_alarm_policy
+        from cell.daemon.oee import ProductionFigures, read_production_plan
         from cell.daemon.settings import read_daemon_settings
         from cell.tree.document import load_document
 
@@ -59,8 +66,10 @@ class LineController:
         self.stations: list[StationUnderLifecycle] = []
         for key, station in stations.items():
             config = station.config
+            production = (ProductionFigures(read_production_plan(config), wall_origin, now())
+                          if wall_origin is not None else None)
             controller = StationController(station, acting_ids=read_acting_trees(config, load_document(
-                config.tree_path)), policy=read_alarm_policy(config), sim_hooks=True)
+                config.tree_path)), policy=read_alarm_policy(config), sim_hooks=True, production=production)
             persistence = StatePersistence(records[key])
             settings = read_daemon_settings(config)
             shutdown = ShutdownSequence(controller.requests, stop_timeout_s=settings.stop_timeout_s,
@@ -98,6 +107,20 @@ class LineController:
             return state.name
         return ", ".join(f"{one.key} {one.controller.lifecycle.state.name}" for one in self.stations)
 
+    def allowed_commands(self) -> list[str]:
+        """The commands every station takes now (what a line-level command may be)."""
+        per_station = [{c.name for c in one.controller.allowed_commands()} for one in self.stations]
+        common = set.intersection(*per_station) if per_station else set()
+        return [c.name for c in Command if c.name in common]
+
+    def find(self, name: str) -> StationUnderLifecycle:
+        """The station `name` names: its key in the line file, or its station name."""
+        for one in self.stations:
+            if name in (one.key, one.station.config.name):
+                return one
+        raise BadRequest(f"no station {name!r} in this line (stations: "
+                         f"{', '.join(one.key for one in self.stations)})")
+
     def tree_of(self, one: StationUnderLifecycle) -> Any:
         state = one.controller.lifecycle.state
         return one.station.tree if state is S.Execute else one.controller.acting.get(state)
@@ -107,10 +130,19 @@ class LineController:
         for one in self.stations:
             one.controller.tick()
 
-    def command(self, name: str, origin: str) -> dict[str, Any]:
-        """Every station takes the command; it is refused, naming the station, when one's state does not
-        allow it (then no station is asked) or one refuses it (a cause still present there)."""
+    def command(self, name: str, origin: str, station: str | None = None) -> dict[str, Any]:
+        """Every station takes the command (or only `station`, the others run on); it is refused, naming
+        the station, when one's state does not allow it (then no station is asked) or one refuses it (a
+        cause still present there)."""
         cmd = Command.parse(name)
+        if station is not None:
+            one = self.find(station)
+            try:
+                answer = one.controller.command(name, origin)
+            except CommandRefused as refusal:
+                raise CommandRefused(cmd.name, refusal.state, refusal.allowed, f"{one.key}: {refusal.reason}"
+                                     ) from None
+            return {**answer, "station": one.key, "line_state": self.state_name()}
         for one in self.stations:
             life = one.controller.lifecycle
             allowed = life.allowed_commands()
@@ -130,15 +162,26 @@ class LineController:
             except CommandRefused as refusal:
                 raise CommandRefused(cmd.name, self.state(), refusal.allowed, f"{one.key}: {refusal.reason}"
                                      ) from None
-        return {"state": self.state_name(), "stations": answers}
+        state = self.state()
+        return {"command": cmd.name, "state": self.state_name(), "state_number": state.value if state else None,
+                "stations": answers}
 
     def apply(self, request: Request) -> None:
         """A request the control API posted (on the tick thread, as a station's controller applies its own)."""
         try:
+            station = request.args.get("station")
+            if station is not None and not isinstance(station, str):
+                raise BadRequest("station is a station's name (a string)")
             if request.kind == "command":
-                result: Any = self.command(str(request.args.get("command", "")), request.origin)
+                result: Any = self.command(str(request.args.get("command", "")), request.origin, station)
             elif request.kind == "ack":
-                result = self.acknowledge_id(request.args.get("id"), request.origin)
+                result = self.acknowledge_id(request.args.get("id"), request.origin, station)
+            elif request.kind == "sim_hook":
+                if station is None:
+                    raise BadRequest("a line's test hook names its station: {\"station\": NAME, \"device\": ...}")
+                result = {**self.find(station).controller.sim_hook(
+                    str(request.args.get("device", "")), str(request.args.get("hook", "")),
+                    list(request.args.get("args", [])), request.origin), "station": self.find(station).key}
             else:
                 raise BadRequest(f"a line does not take {request.kind!r} requests")
         except Exception as exc:
@@ -148,10 +191,11 @@ class LineController:
         if request.reply is not None:
             request.reply.set_result(result)
 
-    def acknowledge_id(self, alarm_id: Any, origin: str) -> dict[str, Any]:
-        """Acknowledge alarm `alarm_id` of any station (ids are per station: every match), or all (None)."""
+    def acknowledge_id(self, alarm_id: Any, origin: str, station: str | None = None) -> dict[str, Any]:
+        """Acknowledge alarm `alarm_id` of any station (ids are per station: every match), or all (None);
+        with `station`, of that station only."""
         count = 0
-        for one in self.stations:
+        for one in [self.find(station)] if station is not None else self.stations:
             if alarm_id is None:
                 count += one.controller.acknowledge(None, origin)["acknowledged"]
             elif any(a.id == alarm_id for a in one.station.alarms.active()):

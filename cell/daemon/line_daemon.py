@@ -5,14 +5,22 @@ The line is built the way ``cell run LINE`` builds it (one clock, one simulated 
 clock at the line's rate, with a `LineController` over one `StationController` per station: a
 command from the control API goes to every station (refused, naming the station, before any moves
 when one cannot take it), SIGTERM/SIGINT start every station's Stop-then-exit sequence and the
-daemon exits once every station would have. ``/api/status`` gives the line's state (the one every
-station is in, else each station's) and each station's own snapshot under ``stations``. The line
-file has no ``[daemon]`` table: the defaults and the command line's options apply. A line has no
-hot reload yet (a changed file needs a restart).
+daemon exits once every station would have. A command that names a station (``{"command": "hold",
+"station": "ur5"}``, ``cell ctl hold --station ur5``) goes to that station alone and the others run
+on. ``/api/status`` gives the line's state and figures and each station's own under ``stations``
+(`cell.daemon.line_status`); the operator page shows them all.
+
+Hot reload as for one station (`cell.daemon.reload`): each station has its own watcher, and a valid new
+version of its files is installed when *that* station rests (Stopped, Idle, Held, Aborted) while the
+others run on; ``POST /api/reload`` (``{"station": NAME}`` for one, else every station) and SIGHUP
+force a check. A change of the line file itself (stations, wires, ``[sim]``) needs a restart and is
+reported as such. The line file has no ``[daemon]`` table: the defaults and the command line's
+options apply.
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
 import signal
@@ -22,18 +30,21 @@ from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 from cell.daemon.http_api import ControlAPI
-from cell.daemon.requests import RequestQueue
+from cell.daemon.line_status import line_events, line_figures, station_entry
+from cell.daemon.requests import BadRequest, RequestQueue
 from cell.daemon.settings import DaemonSettings
 from cell.daemon.tick_loop import FixedRateLoop
-from cell.daemon.token import default_token_path, load_or_create_token
+from cell.daemon.token import ENGINEER_TOKEN_FILE, default_token_path, load_or_create_token
 from cell.lifecycle import StateChange
 
 if TYPE_CHECKING:
+    from cell.daemon.counters import PartCounters
     from cell.daemon.line_controller import LineController
     from cell.daemon.runner import DaemonOptions
     from cell.station.line import Line
 
 log = logging.getLogger("cell.daemon")
+RELOAD_WAIT_S = 10.0
 
 
 class LineDaemon:
@@ -58,6 +69,11 @@ class LineDaemon:
         self._autostart: str | None = None
         self.plant: Any = None   # cell.plant.unit.PlantUnit with --opcua / --mqtt
         self.line_name = ""
+        self.output = ""         # the station whose finished parts are the line's
+        self.counters: dict[str, PartCounters] = {}
+        self.wall_origin = time.time()
+        self._last_tick = time.monotonic()
+        self._line_digest = ""
 
     def run(self) -> int:
         from cell.clock import WallClock
@@ -75,8 +91,14 @@ class LineDaemon:
             config = cell_line_config(config, opts.cell)
         token_path = opts.token_file or default_token_path()
         token, created = load_or_create_token(token_path)
-        self.token_hint = f"the token is in {token_path} on the daemon's computer"
-        api = ControlAPI(self, token, self.settings.host, self.settings.port)
+        # The engineer's token (reload, test hooks' peers) sits next to the operator's, as for one station.
+        engineer_path = token_path.with_name(ENGINEER_TOKEN_FILE)
+        engineer_token, _ = load_or_create_token(engineer_path)
+        self.token_hint = (f"the operator token is in {token_path}, the engineer token in {engineer_path}, on "
+                           "the daemon's computer")
+        self._line_digest = self._digest()
+        api = ControlAPI(self, token, self.settings.host, self.settings.port, engineer_token=engineer_token)
+        remove_runtime_file: Any = None
         session = RunSession(RunSettings(
             sim=opts.sim, seed=opts.seed, report_recovered=False, recording=RecordingRequest.from_args(opts.recording),
             run_info=lambda key: {"daemon": True, "pid": os.getpid(), "seed": opts.seed, "line": key}))
@@ -88,7 +110,12 @@ class LineDaemon:
             line.build()
             line.connect(opts.connect_timeout_s)
             session.start(tick_results=False)
-            self.controller = LineController(line.stations, session.records, self._on_state, clock.now)
+            # Station time 0 as a time of day (shifts, the page's clock), as for one station.
+            self.wall_origin = time.time() - clock.now()
+            self.controller = LineController(line.stations, session.records, self._on_state, clock.now,
+                                             wall_origin=self.wall_origin)
+            self.output = config.output if config.output in line.stations else list(line.stations)[-1]
+            self._watch(session.records)
             self.plant = self._plant(token_path, session.records)
             if self.plant is not None:
                 self.plant.start()
@@ -96,6 +123,7 @@ class LineDaemon:
             self._install_signals()
             api.start()
             self.url = api.url
+            remove_runtime_file = self._announce_runtime(config.name, token_path)
             log.info("line %s%s: %d stations (%s), %g Hz", config.name, " (simulated)" if opts.sim else "",
                      len(line.stations), ", ".join(line.stations), config.tick_hz)
             log.info("token file %s%s", token_path, " (new)" if created else "")
@@ -104,6 +132,9 @@ class LineDaemon:
             self.loop.run(self._tick)
         finally:
             api.close()
+            if remove_runtime_file is not None:
+                remove_runtime_file()
+            self._unwatch()
             if self.plant is not None:
                 self.plant.close()
             self._restore_signals()
@@ -129,6 +160,7 @@ class LineDaemon:
             line.world.step(line.clock.now())   # once per tick, before any station (cell.station.line)
         line.ticks += 1
         controller.tick()
+        self._last_tick = time.monotonic()
         if self.plant is not None:
             self.plant.after_tick()
         if self._autostart is not None:
@@ -172,6 +204,48 @@ class LineDaemon:
         return PlantUnit(settings, first.controller, records, Path(records.path), self.ask, token_path,
                          topic_station=topic_station)
 
+    # -- reload and the part counters, per station ----------------------------------------------------
+    def _watch(self, records_of: dict[str, Any]) -> None:
+        from cell.daemon.counters import PartCounters
+        from cell.daemon.reload import ReloadWatcher
+
+        assert self.controller is not None
+        for one in self.controller.stations:
+            records = records_of[one.key]
+            self.counters[one.key] = PartCounters(Path(records.path), records.run_id, one.station.config.name)
+            one.controller.reload = ReloadWatcher(one.station, check_s=self.settings.reload_check_s).start()
+
+    def _unwatch(self) -> None:
+        for one in self.controller.stations if self.controller is not None else []:
+            if one.controller.reload is not None:
+                one.controller.reload.close()
+        for counters in self.counters.values():
+            counters.close()
+
+    def _digest(self) -> str:
+        try:
+            return hashlib.sha256(self.path.read_bytes()).hexdigest()
+        except OSError:
+            return "<missing>"
+
+    def _line_restart_needed(self) -> str | None:
+        if self._digest() == self._line_digest:
+            return None
+        return f"restart needed: the line file {self.path} changed (stations, wires and [sim] are read at start)"
+
+    def _announce_runtime(self, name: str, token_path: Path) -> Any:
+        """The file `cell ctl` finds this daemon by (under the line's name, listing its stations)."""
+        from cell.daemon.runtime_file import remove_runtime_file, write_runtime_file
+
+        assert self.controller is not None
+        stations = [name for one in self.controller.stations for name in (one.key, one.station.config.name)]
+        try:
+            path = write_runtime_file(name, self.url, token_path, stations=list(dict.fromkeys(stations)))
+        except OSError as exc:
+            log.warning("cell ctl will need --url: cannot write the runtime file: %s", exc.strerror or exc)
+            return None
+        return lambda: remove_runtime_file(path)
+
     def _on_state(self, change: StateChange) -> None:
         log.info("line: %s -> %s", change.old.name, change.new.name)
 
@@ -179,6 +253,12 @@ class LineDaemon:
     def _install_signals(self) -> None:
         for signum in (signal.SIGTERM, signal.SIGINT):
             self._previous[signum] = signal.signal(signum, self._on_signal)
+        self._previous[signal.SIGHUP] = signal.signal(signal.SIGHUP, self._on_hangup)
+
+    def _on_hangup(self, signum: int, frame: FrameType | None) -> None:
+        for one in self.controller.stations if self.controller is not None else []:
+            if one.controller.reload is not None:
+                one.controller.reload.check_soon()   # wakes the watcher; never waits or locks
 
     def _restore_signals(self) -> None:
         for signum, handler in self._previous.items():
@@ -192,14 +272,23 @@ class LineDaemon:
     # -- the Backend the HTTP API serves (HTTP threads) ---------------------------------------------
     def status(self) -> dict[str, Any]:
         controller, line = self.controller, self.line
-        if controller is None or line is None:
+        if controller is None or line is None or not self.counters:
             return {"state": None, "starting": True}
-        stations = {one.key: {**one.controller.snapshot(), "station": one.station.config.name}
-                    for one in controller.stations}
-        return {"line": line.config.name, "sim": self.sim, "pid": os.getpid(), "url": self.url,
-                "started_wall": self.started_wall, "state": controller.state_name(),
-                "stations": stations, "alarms": self._alarms(active_only=True),
+        stations = {one.key: station_entry(one, self.counters.get(one.key)) for one in controller.stations}
+        events = line_events(stations)
+        for entry in stations.values():
+            entry.pop("events", None)    # merged into the line's, in time order
+        state = controller.state()
+        return {"line": line.config.name, "station": line.config.name, "sim": self.sim, "pid": os.getpid(),
+                "url": self.url, "started_wall": self.started_wall, "wall_origin": self.wall_origin,
+                "state": controller.state_name(), "state_number": state.value if state is not None else None,
+                "allowed": controller.allowed_commands(),
+                "stations": stations, "alarms": [a for entry in stations.values() for a in entry["alarms"]],
+                **line_figures(stations, self.output),
+                "events": events,
+                "line_file": {"path": str(self.path), "restart_needed": self._line_restart_needed()},
                 "ticks": self.loop.stats.summary() if self.loop is not None else None,
+                "tick_age_s": round(time.monotonic() - self._last_tick, 3),
                 "plant": self.plant.status() if self.plant is not None else None}
 
     def alarms(self) -> dict[str, Any]:
@@ -222,5 +311,25 @@ class LineDaemon:
     def camera_jpeg(self, camera: str) -> bytes | None:
         return None        # the operator page's camera view is a station daemon's (a line has no one camera)
 
-    def reload_check(self) -> dict[str, Any]:
-        return {"checked": False, "reason": "a line has no hot reload yet: restart the daemon"}
+    def reload_check(self, station: str | None = None) -> dict[str, Any]:
+        """Check one station's files now (or every station's) and wait for the result, as for one station."""
+        from cell.daemon.line_status import reload_entry
+
+        controller = self.controller
+        if controller is None:
+            raise BadRequest("the line is still starting")
+        chosen = [controller.find(station)] if station is not None and station != self.line_name \
+            else controller.stations
+        answers: dict[str, Any] = {}
+        for one in chosen:
+            assert one.controller.reload is not None
+            checked = one.controller.reload.request_check(timeout_s=RELOAD_WAIT_S)["checked"]
+            answers[one.key] = {**(reload_entry(one) or {}), "checked": checked}
+        reply: dict[str, Any] = {"line": self.line_name, "stations": answers,
+                                 "restart_needed": self._line_restart_needed(),
+                                 "checked": all(a["checked"] for a in answers.values())}
+        if len(chosen) == 1:   # one station's reload status, in the single station's shape
+            line_restart = reply["restart_needed"]
+            reply.update({**answers[chosen[0].key], "station": chosen[0].key})
+            reply["restart_needed"] = "; ".join(r for r in (line_restart, reply.get("restart_needed")) if r) or None
+        return reply

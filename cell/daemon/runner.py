@@ -32,6 +32,7 @@ from cell.daemon.last_frames import LastFrames
 from cell.daemon.oee import ProductionFigures, read_production_plan
 from cell.daemon.recovery import StatePersistence, interrupt_at_exit, parts_in_hand, report_interrupted
 from cell.daemon.reload import ReloadWatcher
+from cell.daemon.requests import BadRequest
 from cell.daemon.settings import DaemonSettings, read_daemon_settings
 from cell.daemon.shutdown import ShutdownSequence
 from cell.daemon.signal_names import read_signal_names
@@ -384,6 +385,7 @@ class Daemon:
 
     def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]:
         assert self.controller is not None
+        self._only_this_station(args.pop("station", None))
         result: dict[str, Any] = self.controller.requests.ask(kind, origin, self.settings.command_timeout_s,
                                                               **args)
         return result
@@ -391,8 +393,16 @@ class Daemon:
     def camera_jpeg(self, camera: str) -> bytes | None:
         return self.frames.jpeg(camera) if self.frames is not None else None
 
-    def reload_check(self) -> dict[str, Any]:
+    def _only_this_station(self, station: str | None) -> None:
+        """A request naming a station (as a line daemon takes) must name this one."""
+        assert self.controller is not None
+        name = self.controller.station.config.name
+        if station is not None and station != name:
+            raise BadRequest(f"this daemon runs station {name} alone, not {station!r}")
+
+    def reload_check(self, station: str | None = None) -> dict[str, Any]:
         assert self.watcher is not None
+        self._only_this_station(station)
         return self.watcher.request_check(timeout_s=RELOAD_WAIT_S)
 
 

@@ -1,7 +1,8 @@
 """Where a running daemon can be found: one small JSON file per daemon, for ``cell ctl`` without ``--url``.
 
 A daemon writes ``daemons/STATION.PID.json`` under the data directory once it listens (its URL, pid,
-station and token file; never the token) and removes it at exit. A daemon killed with -9 leaves its
+station and token file; never the token) and removes it at exit. A line daemon writes its line's name
+and lists its stations, so ``cell ctl --station NAME`` finds it by any of them. A daemon killed with -9 leaves its
 file behind: a file whose pid is no longer running is stale, and is removed when found.
 """
 
@@ -30,16 +31,21 @@ class RunningDaemon:
     pid: int
     token_file: str | None
     path: Path
+    stations: tuple[str, ...] = ()   # a line daemon's stations (keys and names); empty for one station
+
+    def runs(self, name: str) -> bool:
+        return name == self.station or name in self.stations
 
 
-def write_runtime_file(station: str, url: str, token_file: Path, directory: Path | None = None) -> Path:
+def write_runtime_file(station: str, url: str, token_file: Path, directory: Path | None = None, *,
+                       stations: list[str] | None = None) -> Path:
     """Announce this daemon; returns the file to remove at exit. Written whole (a rename), mode 0600."""
     directory = directory or runtime_dir()
     directory.mkdir(parents=True, exist_ok=True, mode=0o700)
     path = directory / f"{station}.{os.getpid()}.json"
     temporary = path.with_suffix(".tmp")
     body = json.dumps({"station": station, "url": url, "pid": os.getpid(), "token_file": str(token_file),
-                       "started_wall": time.time()})
+                       "started_wall": time.time(), **({"stations": stations} if stations else {})})
     fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w", encoding="utf-8") as f:
         f.write(body + "\n")
@@ -69,7 +75,7 @@ def running_daemons(directory: Path | None = None) -> list[RunningDaemon]:
         try:
             entry = json.loads(path.read_text(encoding="utf-8"))
             daemon = RunningDaemon(str(entry["station"]), str(entry["url"]), int(entry["pid"]),
-                                   entry.get("token_file"), path)
+                                   entry.get("token_file"), path, tuple(str(s) for s in entry.get("stations", [])))
         except (OSError, ValueError, KeyError, TypeError):
             path.unlink(missing_ok=True)
             continue
@@ -85,7 +91,7 @@ def find_daemon(station: str | None, directory: Path | None = None) -> RunningDa
     choice is not clear."""
     daemons = running_daemons(directory)
     if station is not None:
-        daemons = [d for d in daemons if d.station == station]
+        daemons = [d for d in daemons if d.runs(station)]
     if len(daemons) > 1:
         listed = ", ".join(f"{d.station} (pid {d.pid}) at {d.url}" for d in daemons)
         raise CellError(f"several daemons run: {listed}; say which with --station NAME or --url")

@@ -511,7 +511,7 @@ class LineSupervisor:
     def camera_jpeg(self, camera: str) -> bytes | None:
         return None        # the cells' daemons serve their own cameras; the supervisor has none
 
-    def reload_check(self) -> dict[str, Any]:
+    def reload_check(self, station: str | None = None) -> dict[str, Any]:
         return {"checked": False, "reason": "the line supervisor has no reload: restart it"}
 
 

@@ -77,6 +77,9 @@ class LineConfig:
     # A station file run as a cell of one (`station_cell`): no wires, no ``line`` service, and its
     # world is the station's own [sim] world, not a line world.
     single: bool = False
+    # ``[line] output``: the station whose finished parts are the line's (its counters and OEE under
+    # the daemon); None: the last station.
+    output: str | None = None
 
     def wire_error(self, wire: WireSpec, message: str) -> ConfigError:
         return ConfigError(f"line.wires.{wire.dest}.{wire.input}: {message}", path=self.path, line=wire.line)
@@ -132,6 +135,9 @@ def load_line_config(path: str | Path) -> LineConfig:
     if not stations:
         raise line.error("stations", "a line needs at least one station")
     wires = _read_wires(line.table("wires", {}), stations, source)
+    output = line.get_str("output", None)
+    if output is not None and output not in stations:
+        raise line.error("output", f"no station {output!r} in [line.stations] (stations: {', '.join(stations)})")
     line.finish()
     sim_table = top.table("sim", {})
     world = sim_table.get_str("world", None)
@@ -139,7 +145,8 @@ def load_line_config(path: str | Path) -> LineConfig:
     sim_rest = Params({k: v for k, v in sim_table.data.items() if k not in ("world", "seed")}, source=source,
                       prefix=("sim",))
     return LineConfig(name=name, path=path, description=description, tick_hz=tick_hz, stations=stations,
-                      wires=wires, sim=SimSpec(world, seed, sim_rest), params=top, source=source)
+                      wires=wires, sim=SimSpec(world, seed, sim_rest), params=top, source=source,
+                      output=output)
 
 
 def station_cell(config: StationConfig) -> LineConfig:

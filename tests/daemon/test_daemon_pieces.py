@@ -230,7 +230,7 @@ class StandIn:
             raise self.fail
         return {"kind": kind, "origin": origin, **args}
 
-    def reload_check(self) -> dict[str, Any]:
+    def reload_check(self, station: str | None = None) -> dict[str, Any]:
         return {"version": 1}
 
     def camera_jpeg(self, camera: str) -> bytes | None:
