@@ -72,8 +72,9 @@ def register(cli: CommandSet) -> None:
                    help="for ack: the alarm number (default: every active alarm)")
     c.add_argument("--url", default=None, metavar="U", help="the daemon (default $CELL_DAEMON_URL, else the one "
                                                             "running daemon, else http://127.0.0.1:8470/)")
-    c.add_argument("--station", default=None, metavar="NAME", help="the running daemon of this station (when "
-                                                                    "several run)")
+    c.add_argument("--station", default=None, metavar="NAME",
+                   help="the running daemon of this station (when several run); of a line daemon, the one station "
+                        "a command, ack or reload is for (default: every station of the line)")
     c.add_argument("--token-file", default=None, metavar="F", help="the token file (default: daemon.token in the "
                                                                      "data directory)")
     c.add_argument("--json", action="store_true", help="print the daemon's JSON answer")
@@ -118,6 +119,8 @@ def cmd_ctl(args: argparse.Namespace) -> int:
         token_path = token_path.with_name(ENGINEER_TOKEN_FILE)   # reloading is the engineer's
     token = read_token(token_path) if needs_token else None
     client = DaemonClient(url, token=token)
+    # A line daemon takes the station a request is for; a station's own daemon checks it is its own.
+    station = {"station": args.station} if args.station else {}
     try:
         if args.action == "status":
             reply = client.get("/api/status")
@@ -126,14 +129,17 @@ def cmd_ctl(args: argparse.Namespace) -> int:
             reply = client.get("/api/alarms")
             lines = [format_alarm(a) for a in reply.get("active", [])] or ["no active alarms"]
         elif args.action == "ack":
-            reply = client.post("/api/alarms/ack", {} if args.alarm_id is None else {"id": args.alarm_id})
+            alarm = {} if args.alarm_id is None else {"id": args.alarm_id}
+            reply = client.post("/api/alarms/ack", {**station, **alarm})
             lines = [f"acknowledged {reply.get('acknowledged', 0)} alarm(s)"]
         elif args.action == "reload":
-            reply = client.post("/api/reload")
-            lines = format_reload(reply)
+            reply = client.post("/api/reload", station)
+            lines = format_line_reload(reply) if "stations" in reply and "station" not in reply else \
+                format_reload(reply)
         else:
-            reply = client.post("/api/command", {"command": args.action})
-            lines = [f"{reply.get('command')}: {reply.get('state')} ({reply.get('state_number')})"]
+            reply = client.post("/api/command", {"command": args.action, **station})
+            lines = [f"{reply['station'] + ': ' if reply.get('station') else ''}{reply.get('command')}: "
+                     f"{reply.get('state')} ({reply.get('state_number')})"]
     except DaemonRefused as refusal:
         if args.json:
             print(json.dumps(refusal.payload))
@@ -186,6 +192,8 @@ def format_reload(reload: dict[str, Any]) -> list[str]:
     if pending:
         lines.append(f"version {pending['version']} is valid and applies when the station rests "
                      f"(changed: {', '.join(pending.get('changed', []))})")
+    if reload.get("waiting"):
+        lines.append(str(reload["waiting"]))
     if reload.get("restart_needed"):
         lines.append(str(reload["restart_needed"]))
     lines.extend(reload.get("errors") or [])
@@ -194,7 +202,19 @@ def format_reload(reload: dict[str, Any]) -> list[str]:
     return lines
 
 
+def format_line_reload(reply: dict[str, Any]) -> list[str]:
+    """A line daemon's reload answer for every station: each station's lines, prefixed with its name."""
+    lines = [f"{key}: {line}" for key, entry in (reply.get("stations") or {}).items() for line in format_reload(entry)]
+    if reply.get("restart_needed"):
+        lines.append(str(reply["restart_needed"]))
+    return lines
+
+
 def format_status(s: dict[str, Any]) -> list[str]:
+    if "stations" in s:
+        from cell.cli.ctl_line import format_line_status
+
+        return format_line_status(s)
     tree = s.get("tree") or {}
     ticks = s.get("ticks") or {}
     lateness = ticks.get("lateness_ms") or {}

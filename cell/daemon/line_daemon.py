@@ -286,7 +286,7 @@ class LineDaemon:
                 "stations": stations, "alarms": [a for entry in stations.values() for a in entry["alarms"]],
                 **line_figures(stations, self.output),
                 "events": events,
-                "line_file": {"path": str(self.path), "restart_needed": self._line_restart_needed()},
+                "line_file": {"path": str(self.path.resolve()), "restart_needed": self._line_restart_needed()},
                 "ticks": self.loop.stats.summary() if self.loop is not None else None,
                 "tick_age_s": round(time.monotonic() - self._last_tick, 3),
                 "plant": self.plant.status() if self.plant is not None else None}
@@ -305,6 +305,8 @@ class LineDaemon:
         return found
 
     def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]:
+        if args.get("station") == self.line_name:
+            args.pop("station")   # the line's own name: every station
         result: dict[str, Any] = self.requests.ask(kind, origin, self.settings.command_timeout_s, **args)
         return result
 

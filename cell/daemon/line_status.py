@@ -20,6 +20,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from cell.daemon.controller import RESTING_STATES
+from cell.lifecycle import PackMLState as S
 from cell.line.oee import UnitTimes, line_oee
 
 if TYPE_CHECKING:
@@ -29,7 +30,8 @@ if TYPE_CHECKING:
     from cell.daemon.line_controller import StationUnderLifecycle
 
 EVENTS_SHOWN = 30
-RESTING = ", ".join(s.name for s in sorted(RESTING_STATES, key=lambda s: s.value))
+# In the order the reload docs name them (cell.daemon.reload).
+RESTING = ", ".join(s.name for s in (S.Stopped, S.Idle, S.Held, S.Aborted) if s in RESTING_STATES)
 
 
 def alarm_entry(controller: StationController, alarm: Alarm, key: str) -> dict[str, Any]:
