@@ -89,6 +89,7 @@ _PAGE_FILES = {"/": ("index.html", "text/html; charset=utf-8"),
                "/index.html": ("index.html", "text/html; charset=utf-8"),
                "/page.js": ("page.js", "text/javascript; charset=utf-8"),
                "/tree.js": ("tree.js", "text/javascript; charset=utf-8"),
+               "/line.js": ("line.js", "text/javascript; charset=utf-8"),
                "/page.css": ("page.css", "text/css; charset=utf-8")}
 _PAGE_HEADERS = {
     # The page loads only its own files and talks only to this server; nobody can frame it.
@@ -385,13 +386,15 @@ class ControlAPI:
         if isinstance(alarm_id, bool) or not isinstance(alarm_id, int) or not isinstance(reason, str) \
                 or not reason.strip():
             raise BadRequest('expected {"id": N, "reason": "why it is shelved"}')
-        return HTTPStatus.OK, self.backend.ask("shelve", self._origin(request), id=alarm_id, reason=reason[:200])
+        return HTTPStatus.OK, self.backend.ask("shelve", self._origin(request), id=alarm_id, reason=reason[:200],
+                                               **_station(body))
 
     def _unshelve(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         alarm_id = body.get("id")
         if isinstance(alarm_id, bool) or not isinstance(alarm_id, int):
             raise BadRequest('expected {"id": N}')
-        return HTTPStatus.OK, self.backend.ask("shelve", self._origin(request), id=alarm_id, reason=None)
+        return HTTPStatus.OK, self.backend.ask("shelve", self._origin(request), id=alarm_id, reason=None,
+                                               **_station(body))
 
     def _mode(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         mode = body.get("mode")

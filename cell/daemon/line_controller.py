@@ -176,12 +176,18 @@ class LineController:
                 result: Any = self.command(str(request.args.get("command", "")), request.origin, station)
             elif request.kind == "ack":
                 result = self.acknowledge_id(request.args.get("id"), request.origin, station)
-            elif request.kind == "sim_hook":
-                if station is None:
-                    raise BadRequest("a line's test hook names its station: {\"station\": NAME, \"device\": ...}")
-                result = {**self.find(station).controller.sim_hook(
-                    str(request.args.get("device", "")), str(request.args.get("hook", "")),
-                    list(request.args.get("args", [])), request.origin), "station": self.find(station).key}
+            elif request.kind in ("sim_hook", "shelve"):
+                if station is None:   # device roles and alarm numbers are a station's own
+                    raise BadRequest(f'a line\'s {request.kind} request names its station: {{"station": NAME, ...}}')
+                one = self.find(station)
+                if request.kind == "shelve":
+                    result = one.controller.shelve(int(request.args["id"]), request.args.get("reason"),
+                                                   request.origin)
+                else:
+                    result = one.controller.sim_hook(str(request.args.get("device", "")),
+                                                     str(request.args.get("hook", "")),
+                                                     list(request.args.get("args", [])), request.origin)
+                result = {**result, "station": one.key}
             else:
                 raise BadRequest(f"a line does not take {request.kind!r} requests")
         except Exception as exc:

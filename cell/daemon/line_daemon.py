@@ -284,6 +284,7 @@ class LineDaemon:
                 "state": controller.state_name(), "state_number": state.value if state is not None else None,
                 "allowed": controller.allowed_commands(),
                 "stations": stations, "alarms": [a for entry in stations.values() for a in entry["alarms"]],
+                "shelved": [a for entry in stations.values() for a in entry["shelved"]],
                 **line_figures(stations, self.output),
                 "events": events,
                 "line_file": {"path": str(self.path.resolve()), "restart_needed": self._line_restart_needed()},

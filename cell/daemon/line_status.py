@@ -74,6 +74,8 @@ def station_entry(one: StationUnderLifecycle, counters: PartCounters | None) -> 
         "station": controller.station.config.name,
         "alarms": [alarm_entry(controller, a, one.key) for a in alarms_of.annunciated()],
         "first_out": alarm_entry(controller, first_out, one.key) if first_out is not None else None,
+        "shelved": [alarm_entry(controller, a, one.key) for a in alarms_of.active()
+                    if a.shelved is not None and a.caused_by is None],
         **figures,
         **parts,
         "reload": reload_entry(one),
@@ -90,8 +92,12 @@ def unit_times(entry: dict[str, Any]) -> UnitTimes:
 
 def line_figures(stations: dict[str, dict[str, Any]], output: str) -> dict[str, Any]:
     """The line's ``oee``, ``counters`` and ``last_finished`` from its stations' entries."""
-    oee = line_oee({key: unit_times(entry) for key, entry in stations.items()}, output)
+    units = {key: unit_times(entry) for key, entry in stations.items()}
+    oee = line_oee(units, output)
     oee.pop("cells", None)   # each station's own figures are in its entry
+    if not any(u.design_ppm > 0 for u in units.values()):
+        # No station names its ideal cycle ([production] ideal_cycle_s): no effectiveness, and no OEE.
+        oee["performance"] = oee["oee"] = None
     out = stations.get(output, {})
     return {"output": output, "oee": {k: (round(v, 4) if isinstance(v, float) else v) for k, v in oee.items()},
             "counters": out.get("counters"), "last_finished": out.get("last_finished")}

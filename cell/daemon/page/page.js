@@ -75,14 +75,17 @@ async function post(path, body, engineer) {
   return payload;
 }
 
-async function command(name) {
-  const reply = await post("/api/command", { command: name });
-  if (reply) say(reply.command + " accepted: " + reply.state, "ok");
+// `station`: one station of a line daemon (line.js), else the whole line or the one station.
+async function command(name, station) {
+  const reply = await post("/api/command", station ? { command: name, station: station } : { command: name });
+  if (reply) say((station ? station + ": " : "") + reply.command + " accepted: " + reply.state, "ok");
   poll();
 }
 
-async function acknowledge(id) {
-  const reply = await post("/api/alarms/ack", id === null ? {} : { id: id });
+async function acknowledge(id, station) {
+  const body = id === null ? {} : { id: id };
+  if (station) body.station = station;
+  const reply = await post("/api/alarms/ack", body);
   if (reply) say("acknowledged " + reply.acknowledged + " alarm(s)", "ok");
   poll();
 }
@@ -285,8 +288,8 @@ let shownAlarms = "";
 function renderAlarms(s) {
   const alarms = s.alarms || [];
   // Rebuilt only when something changed, so a button is not replaced under the operator's finger.
-  const key = JSON.stringify(alarms.map((a) => [a.id, a.acknowledged, a.cause_present, a.alarm_class, a.first_out,
-    (a.consequences || []).map((c) => c.id)]));
+  const key = JSON.stringify(alarms.map((a) => [a.station, a.id, a.acknowledged, a.cause_present, a.alarm_class,
+    a.first_out, (a.consequences || []).map((c) => c.id)]));
   if (key === shownAlarms) return;
   shownAlarms = key;
   $("no-alarms").hidden = alarms.length > 0;
@@ -297,10 +300,12 @@ function renderAlarms(s) {
   for (const a of alarms) {
     const row = document.createElement("tr");
     row.dataset.alarm = a.id;
+    if (a.station) row.dataset.station = a.station;   // a line's alarm numbers are per station
     row.className = "alarm-" + a.alarm_class + (a.acknowledged ? " acknowledged" : "");
     if (a.first_out) row.className += " first-out";
     const reason = (a.first_out ? "FIRST OUT · " : "") + a.reason + (a.cause_present ? " (cause still present)" : "");
-    for (const text of ["#" + a.id, a.alarm_class, a.source, reason, clock(a.time)]) {
+    const source = a.station ? a.station + " · " + a.source : a.source;
+    for (const text of ["#" + a.id, a.alarm_class, source, reason, clock(a.time)]) {
       const td = document.createElement("td");
       td.textContent = text;
       row.append(td);
@@ -311,7 +316,7 @@ function renderAlarms(s) {
       button.type = "button";
       button.textContent = "Acknowledge";
       button.className = "ack";
-      button.addEventListener("click", () => acknowledge(a.id));
+      button.addEventListener("click", () => acknowledge(a.id, a.station));
       cell.append(button);
     } else {
       cell.textContent = "acknowledged";
@@ -320,7 +325,7 @@ function renderAlarms(s) {
     shelve.type = "button";
     shelve.textContent = "Shelve";
     shelve.className = "shelve";
-    shelve.addEventListener("click", () => shelveAlarm(a.id));
+    shelve.addEventListener("click", () => shelveAlarm(a.id, a.station));
     cell.append(" ", shelve);
     row.append(cell);
     body.append(row);
@@ -340,14 +345,16 @@ function renderAlarms(s) {
   }
 }
 
-async function shelveAlarm(id) {
+async function shelveAlarm(id, station) {
   const reason = $("shelve-reason").value.trim();
   if (!reason) {
     say("Type why the alarm is shelved first (ISA-18.2: every shelved alarm says why).", "error");
     $("shelve-reason").focus();
     return;
   }
-  const reply = await post("/api/alarms/shelve", { id: id, reason: reason });
+  const body = { id: id, reason: reason };
+  if (station) body.station = station;
+  const reply = await post("/api/alarms/shelve", body);
   if (reply) say("alarm #" + id + " shelved: " + reply.shelved, "ok");
 }
 
@@ -384,7 +391,9 @@ function renderAlarmHistory(s) {
     const un = document.createElement("button");
     un.type = "button";
     un.textContent = "Unshelve";
-    un.addEventListener("click", async () => { await post("/api/alarms/unshelve", { id: a.id }); });
+    un.addEventListener("click", async () => {
+      await post("/api/alarms/unshelve", a.station ? { id: a.id, station: a.station } : { id: a.id });
+    });
     span.append(un);
     box.append(span);
   }
@@ -503,6 +512,17 @@ let lastStatus = null;
 function render(s) {
   lastStatus = s;
   if (s.wall_origin !== undefined) wallOrigin = s.wall_origin;
+  const line = Boolean(s.stations);
+  document.body.classList.toggle("line-mode", line);
+  if (line) {
+    LinePage.render(s);
+    renderAlarms(s);
+    renderAlarmHistory(s);   // (its table stays hidden: the line's shelved alarms)
+    renderTicks(s.ticks);
+    renderEvents(s.events);
+    showConnection(s);
+    return;
+  }
   renderState(s);
   renderParts(s);
   renderProduction(s);
@@ -515,6 +535,10 @@ function render(s) {
   renderIO(s.io, s.signal_names);
   renderEvents(s.events);
   renderTree(s);
+  showConnection(s);
+}
+
+function showConnection(s) {
   $("connection").textContent = s.tick_age_s > 2 ? "tick thread stalled" : "connected";
   $("connection").className = "connection " + (s.tick_age_s > 2 ? "bad" : "good");
 }
