@@ -27,6 +27,8 @@ JSON body (``Content-Type: application/json``):
   ``{"action": "continue"}``, ``{"action": "force", "node": PATH, "result": "FAILURE"}`` (engineer;
   `cell.daemon.debugger`);
 - ``POST /api/reload`` (engineer): check the station's files now; 200 with the reload status;
+- a line daemon (`cell.daemon.line_daemon`) takes ``"station": NAME`` in a command, an acknowledgement,
+  a reload or a test hook: that station alone (else every station);
 - ``POST /api/sim/hook`` ``{"device": "robot", "hook": "protective_stop", "args": []}``: TEST ONLY,
   calls a simulator's ``sim_*`` method; exists only in a daemon started with ``--sim``;
 - ``GET /``: the operator page (static files; it reads the API like any client).
@@ -90,6 +92,7 @@ _PAGE_FILES = {"/": ("index.html", "text/html; charset=utf-8"),
                "/index.html": ("index.html", "text/html; charset=utf-8"),
                "/page.js": ("page.js", "text/javascript; charset=utf-8"),
                "/tree.js": ("tree.js", "text/javascript; charset=utf-8"),
+               "/line.js": ("line.js", "text/javascript; charset=utf-8"),
                "/page.css": ("page.css", "text/css; charset=utf-8")}
 _PAGE_HEADERS = {
     # The page loads only its own files and talks only to this server; nobody can frame it.
@@ -113,7 +116,7 @@ class Backend(Protocol):
 
     def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]: ...
 
-    def reload_check(self) -> dict[str, Any]: ...
+    def reload_check(self, station: str | None = None) -> dict[str, Any]: ...
 
     def camera_jpeg(self, camera: str) -> bytes | None: ...
 
@@ -383,26 +386,28 @@ class ControlAPI:
         command = body.get("command")
         if not isinstance(command, str):
             raise BadRequest('expected {"command": "start"} (a command name as a string)')
-        return HTTPStatus.OK, self.backend.ask("command", self._origin(request), command=command)
+        return HTTPStatus.OK, self.backend.ask("command", self._origin(request), command=command, **_station(body))
 
     def _ack(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         alarm_id = body.get("id")
         if alarm_id is not None and (isinstance(alarm_id, bool) or not isinstance(alarm_id, int)):
             raise BadRequest('expected {"id": N} with an alarm number, or {} for every alarm')
-        return HTTPStatus.OK, self.backend.ask("ack", self._origin(request), id=alarm_id)
+        return HTTPStatus.OK, self.backend.ask("ack", self._origin(request), id=alarm_id, **_station(body))
 
     def _shelve(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         alarm_id, reason = body.get("id"), body.get("reason")
         if isinstance(alarm_id, bool) or not isinstance(alarm_id, int) or not isinstance(reason, str) \
                 or not reason.strip():
             raise BadRequest('expected {"id": N, "reason": "why it is shelved"}')
-        return HTTPStatus.OK, self.backend.ask("shelve", self._origin(request), id=alarm_id, reason=reason[:200])
+        return HTTPStatus.OK, self.backend.ask("shelve", self._origin(request), id=alarm_id, reason=reason[:200],
+                                               **_station(body))
 
     def _unshelve(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         alarm_id = body.get("id")
         if isinstance(alarm_id, bool) or not isinstance(alarm_id, int):
             raise BadRequest('expected {"id": N}')
-        return HTTPStatus.OK, self.backend.ask("shelve", self._origin(request), id=alarm_id, reason=None)
+        return HTTPStatus.OK, self.backend.ask("shelve", self._origin(request), id=alarm_id, reason=None,
+                                               **_station(body))
 
     def _mode(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         mode = body.get("mode")
@@ -432,7 +437,7 @@ class ControlAPI:
 
     def _reload(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         log.info("reload check requested by %s", self._origin(request))
-        return HTTPStatus.OK, self.backend.reload_check()
+        return HTTPStatus.OK, self.backend.reload_check(**_station(body))
 
     def _sim_hook(self, request: web.Request, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         if not self.backend.sim:
@@ -442,7 +447,7 @@ class ControlAPI:
             raise BadRequest("args is a list of values")
         return HTTPStatus.OK, self.backend.ask(
             "sim_hook", self._origin(request), device=str(body.get("device", "")), hook=str(body.get("hook", "")),
-            args=args)
+            args=args, **_station(body))
 
     # -- plumbing -------------------------------------------------------------------------------------------
     @staticmethod
@@ -530,6 +535,16 @@ def accepts_gzip(header: str | None) -> bool:
         if name:
             accepted[name.strip()] = quality > 0.0
     return accepted.get("gzip", accepted.get("x-gzip", accepted.get("*", False)))
+
+
+def _station(body: dict[str, Any]) -> dict[str, str]:
+    """``{"station": NAME}`` of a request that names one station of a line, else nothing."""
+    station = body.get("station")
+    if station is None:
+        return {}
+    if not isinstance(station, str) or not station:
+        raise BadRequest('"station" is a station\'s name (a string)')
+    return {"station": station}
 
 
 def _parse(raw: bytes) -> dict[str, Any]:
