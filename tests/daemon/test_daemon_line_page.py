@@ -115,6 +115,9 @@ def test_the_line_page_shows_every_station_and_commands_the_line_and_one_station
         assert any(station == "ur5" and "ur5 · robot" in text and "protective stop" in text for station, text in rows)
         # (its zone visit fails too, a stop-class alarm: the UR5 ends Stopped)
         _wait(browser, "the UR5 out of Execute", lambda b: _states(b)["ur5"] in ("Held", "Stopped"))
+        # One station's stop is not fanned out: the SCARA runs on (read now: if the UR5 stopped inside the
+        # shared zone, the SCARA's own grant_timeout_s, 30 s of wall clock, later stops it on a slow machine).
+        assert daemon.status()["stations"]["scara"]["state"] == "Execute"
         assert "protective stop" in _cards(browser)["ur5"]["text"]
         if os.environ.get("CELL_SCREENSHOTS"):
             browser.save_screenshot(str(Path(os.environ["CELL_SCREENSHOTS"]) / "hmi-line.png"))
@@ -123,6 +126,7 @@ def test_the_line_page_shows_every_station_and_commands_the_line_and_one_station
         first.find_element(By.CSS_SELECTOR, "button.ack").click()
         daemon.wait_for(f"the UR5's alarm #{alarm_id} acknowledged", lambda s: any(
             a["id"] == alarm_id and a["acknowledged"] for a in s["stations"]["ur5"]["alarms"]))
-        assert daemon.status()["stations"]["scara"]["state"] == "Execute"
+        scara = daemon.status()["stations"]["scara"]
+        assert scara["state"] == "Execute" or not any("protective stop" in str(a) for a in scara["alarms"]), scara
     finally:
         daemon.stop()
