@@ -287,6 +287,12 @@ class LineDaemon:
                 "shelved": [a for entry in stations.values() for a in entry["shelved"]],
                 **line_figures(stations, self.output),
                 "events": events,
+                # Each station's running tree and active node, reload status and causes, also at the top:
+                # the live stream pushes at once when one of its watched keys changes (status_stream.WATCHED).
+                "tree": {k: {"running": e["tree"].get("running"), "active": e["tree"].get("active")}
+                         for k, e in stations.items()},
+                "reload": {k: e["reload"] for k, e in stations.items()},
+                "causes": [f"{k}: {cause}" for k, e in stations.items() for cause in e.get("causes") or []],
                 "line_file": {"path": str(self.path.resolve()), "restart_needed": self._line_restart_needed()},
                 "ticks": self.loop.stats.summary() if self.loop is not None else None,
                 "tick_age_s": round(time.monotonic() - self._last_tick, 3),

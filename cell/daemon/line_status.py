@@ -6,7 +6,10 @@ station's), ``state_number`` (None while they differ), ``allowed`` (the commands
 now: a line-level command), ``alarms`` (every station's, each naming its station), ``counters`` and
 ``oee`` of the line, and under ``stations`` one entry per station with the fields a station daemon's
 status has for it (state, allowed, tree, causes, alarms, counters, last part, ``oee`` and ``production``,
-reload). The page (`cell/daemon/page`) and ``cell ctl status`` read both shapes.
+reload); ``tree``, ``reload`` and ``causes`` at the top are the stations' (key -> running tree and
+active node, key -> reload status, "KEY: cause"), so the live stream (`cell.daemon.status_stream`,
+which watches those keys) pushes a change of any station at once. The page (`cell/daemon/page`) and
+``cell ctl status`` read both shapes.
 
 The line's part counters are its *output* station's (``[line] output``, else the last station): the
 parts that left the line. The line's OEE is `cell.line.oee.line_oee` over the stations' own figures

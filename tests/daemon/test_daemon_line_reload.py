@@ -78,8 +78,10 @@ def test_one_station_reloads_at_rest_while_the_others_run(line_copy: Path, tmp_p
         assert status["stations"]["amr"]["state"] == "Held"
         for key in ("ur5", "scara"):
             assert status["stations"][key]["state"] == "Execute"
-            assert status["stations"][key]["tick"] > ticks_before[key]
             assert status["stations"][key]["reload"]["version"] == 1
+        daemon.wait_for("the UR5 and SCARA ticking on in Execute", lambda s: all(
+            s["stations"][k]["tick"] > ticks_before[k] and s["stations"][k]["state"] == "Execute"
+            for k in ("ur5", "scara")))
         assert status["state"] == "ur5 Execute, scara Execute, amr Held" and status["state_number"] is None
         assert status["allowed"] == ["Stop", "Abort"]   # what every station takes now
 
