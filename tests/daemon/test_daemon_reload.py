@@ -81,3 +81,21 @@ def test_hot_reload_valid_invalid_and_restart_needed(starter: Path, tmp_path: Pa
         assert "reload: restart needed: [devices] changed (gripper); the running version stays" in daemon.log()
     finally:
         daemon.stop()
+
+
+def test_a_station_daemon_takes_requests_naming_itself_and_refuses_another_station(starter: Path,
+                                                                                  tmp_path: Path) -> None:
+    # What a line daemon takes ("station": NAME, cell.daemon.line_daemon) a station's daemon checks.
+    daemon = DaemonProcess(starter / "demo.toml", tmp_path / "data").start()
+    try:
+        code, refused = daemon.post("/api/command", {"command": "reset", "station": "press"})
+        assert code == 400 and refused["error"] == "this daemon runs station demo alone, not 'press'"
+        code, refused = daemon.post("/api/reload", {"station": "press"}, engineer=True)
+        assert code == 400 and "not 'press'" in refused["error"]
+        assert daemon.status()["state"] == "Stopped"
+        code, reply = daemon.post("/api/command", {"command": "reset", "station": "demo"})
+        assert code == 200 and reply["command"] == "Reset"
+        code, reply = daemon.post("/api/reload", {"station": "demo"}, engineer=True)
+        assert code == 200 and reply["checked"] is True and reply["version"] == 1
+    finally:
+        daemon.stop()
