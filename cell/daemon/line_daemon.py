@@ -238,7 +238,7 @@ class LineDaemon:
         from cell.daemon.runtime_file import remove_runtime_file, write_runtime_file
 
         assert self.controller is not None
-        stations = [name for one in self.controller.stations for name in (one.key, one.station.config.name)]
+        stations = [n for one in self.controller.stations for n in (one.key, one.station.config.name)]
         try:
             path = write_runtime_file(name, self.url, token_path, stations=list(dict.fromkeys(stations)))
         except OSError as exc:
@@ -312,10 +312,14 @@ class LineDaemon:
         return found
 
     def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]:
-        if args.get("station") == self.line_name:
+        if self._names_the_line(args.get("station")):
             args.pop("station")   # the line's own name: every station
         result: dict[str, Any] = self.requests.ask(kind, origin, self.settings.command_timeout_s, **args)
         return result
+
+    def _names_the_line(self, station: Any) -> bool:
+        """The line's name, or the cell's (``line.qc`` under ``--cell``, as its runtime file says)."""
+        return station is not None and station in (self.line_name, self.line.config.name if self.line else None)
 
     def camera_jpeg(self, camera: str) -> bytes | None:
         return None        # the operator page's camera view is a station daemon's (a line has no one camera)
@@ -327,8 +331,8 @@ class LineDaemon:
         controller = self.controller
         if controller is None:
             raise BadRequest("the line is still starting")
-        chosen = [controller.find(station)] if station is not None and station != self.line_name \
-            else controller.stations
+        chosen = controller.stations if station is None or self._names_the_line(station) else \
+            [controller.find(station)]
         answers: dict[str, Any] = {}
         for one in chosen:
             assert one.controller.reload is not None
