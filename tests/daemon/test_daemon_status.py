@@ -297,3 +297,23 @@ def test_the_counters_follow_every_commit_and_only_then_query(tmp_path: Path) ->
     assert counters.read()["last_finished"]["id"] == third
     counters.close()
     records.close()
+
+
+def test_the_pair_carries_a_status_body_as_raw_bytes_after_its_line() -> None:
+    import socket
+
+    from cell.daemon.http_process import _lines, _send
+
+    ours, theirs = socket.socketpair()
+    lock = threading.Lock()
+    body = StatusBody.of("7.1", {"state": "Execute", "text": "two\nlines and a ï"})
+    _send(ours, lock, {"id": 1, "key": body.key, "watched": body.watched}, body.body)
+    _send(ours, lock, {"id": 2, "same": True})
+    _send(ours, lock, {"id": 3, "key": "8.2", "watched": ""}, b'{"state": "Held"}\n{"not": "a line"}')
+    ours.close()
+    messages = list(_lines(theirs.makefile("rb")))
+    theirs.close()
+    assert messages == [{"id": 1, "key": "7.1", "watched": body.watched, "bytes": body.body},
+                        {"id": 2, "same": True},
+                        {"id": 3, "key": "8.2", "watched": "", "bytes": b'{"state": "Held"}\n{"not": "a line"}'}]
+    assert json.loads(body.body)["text"] == "two\nlines and a ï" and b"\n" not in body.body
