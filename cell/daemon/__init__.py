@@ -11,8 +11,9 @@ The pieces, one idea each:
 - `counters`: this run's part counters and the last part, read from the part records;
 - `tick_loop`: the fixed-rate loop and its lateness statistics;
 - `http_api`, `page/`, `token`: the local control API, the operator page it serves, the bearer token;
-  `status_stream`: the live stream (Server-Sent Events); `http_process`: the API's own process and its
-  link to the daemon; `service_loop`: an asyncio loop on its own thread; `runtime_file`: how ``cell
+  `status_stream`: the live stream (Server-Sent Events); `status_body`: the status encoded once per
+  snapshot version; `http_process`: the API's own process, its link to the daemon and its supervision
+  (restarted when it dies); `service_loop`: an asyncio loop on its own thread; `runtime_file`: how ``cell
   ctl`` finds a running daemon; `logs`: the log lines of both processes;
 - `coming_to_rest`: Holding, Suspending and Stopping end only once every robot is at rest;
 - `reload`: hot reload of the station's files; `recovery`: what survives a crash; `shutdown`:
