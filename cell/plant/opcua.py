@@ -85,6 +85,7 @@ class PackMLServer:
         self._thread: threading.Thread | None = None
         self._nodes: UnitNodes | None = None
         self._server: Server | None = None
+        self._key_pair: tuple[Path, Path] | None = None
 
     # -- the tick thread's side --------------------------------------------------------------------------
     def start(self, first: UnitTags) -> None:
@@ -92,6 +93,12 @@ class PackMLServer:
         if created:
             log.info("OPC UA operator password made in %s", self.password_file)
         self._latest = first
+        # The certificate first, outside the start timeout: its key is made once per daemon folder, and
+        # on a loaded machine that can take longer than the server's own start (START_TIMEOUT_S bounds that).
+        cert, key, created = server_certificate(self.token_path, self._uri())
+        if created:
+            log.info("OPC UA server certificate made in %s", cert)
+        self._key_pair = cert, key
         _route_asyncua_logs()
         self._thread = threading.Thread(target=self._run, args=(password,), name="opcua", daemon=True)
         self._thread.start()
@@ -135,19 +142,21 @@ class PackMLServer:
             self._loop = None
             loop.close()
 
+    def _uri(self) -> str:
+        return f"urn:cell:daemon:{self.tracker.station_name}"
+
     async def _main(self, loop: asyncio.AbstractEventLoop, password: str) -> None:
         self._wake, self._stop = asyncio.Event(), asyncio.Event()
         station = self.tracker.station_name
-        uri = f"urn:cell:daemon:{station}"
+        uri = self._uri()
         users = UnitUsers(password, trusted_client_certificates(self.token_path))
         server = Server(user_manager=users)  # type: ignore[arg-type]   # asyncua's UserManager is a protocol in all but name
         await server.init()
         server.set_endpoint(self.endpoint)
         server.set_server_name(f"cell daemon {station}")
         await server.set_application_uri(uri)
-        cert, key, created = server_certificate(self.token_path, uri)
-        if created:
-            log.info("OPC UA server certificate made in %s", cert)
+        assert self._key_pair is not None
+        cert, key = self._key_pair
         self.certificate = cert
         await server.load_certificate(str(cert))
         await server.load_private_key(str(key))
