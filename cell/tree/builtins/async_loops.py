@@ -2,11 +2,12 @@
 blackboard-update nodes (``src/controls``, ``decorators/loop_node.h``, ``updated_decorator.cpp``,
 ``updated_action.cpp``).
 
-AsyncSequence and AsyncFallback are Sequence and Fallback that give the tick back after each child that
-finished in the tick it started (BT.CPP's wake-up return): one instant child per tick, so a long chain of
-instant children stays interruptible. LoopInt & co. pop one element of `queue` per iteration into `value`
-and tick the child with it. SkipUnlessUpdated, WaitValueUpdate and WasEntryUpdated compare a blackboard
-entry's write count (BT.CPP's entry ``sequence_id``) with the one they saw last.
+AsyncSequence and AsyncFallback are Sequence and Fallback (their one child loop, `controls._Ordered`)
+that give the tick back after each child that finished in the tick it started (BT.CPP's wake-up
+return): one instant child per tick, so a long chain of instant children stays interruptible.
+LoopInt & co. pop one element of `queue` per iteration into `value` and tick the child with it.
+SkipUnlessUpdated, WaitValueUpdate and WasEntryUpdated compare a blackboard entry's write count (BT.CPP's
+entry ``sequence_id``) with the one they saw last.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from __future__ import annotations
 from collections import deque
 from typing import Any, ClassVar
 
-from cell.tree.builtins.controls import Fallback, Sequence, _idle_child, _start
+from cell.tree.builtins.controls import Fallback, Sequence
 from cell.tree.builtins.decorators import STATUS
 from cell.tree.node import Action, DecoratorNode, Node, NodeError
 from cell.tree.ports import (
@@ -29,57 +30,21 @@ from cell.tree.ports import (
     is_blackboard_pointer,
     strip_pointer,
 )
-from cell.tree.status import FAILURE, IDLE, RUNNING, SKIPPED, SUCCESS, Status, TickResult
+from cell.tree.status import FAILURE, IDLE, RUNNING, SKIPPED, SUCCESS, TickResult
 
 
-class _AsyncOrdered:
-    """The tick of AsyncSequence / AsyncFallback (mixed into Sequence / Fallback, whose state it uses)."""
-
-    STOP_ON: ClassVar[Status]
-    OTHERWISE: ClassVar[Status]
-
-    def tick_status(self) -> TickResult:
-        node: Any = self
-        children = node.children
-        count = len(children)
-        stop_on = self.STOP_ON
-        if node.status is IDLE:
-            node.skipped = 0
-        _start(node)
-        while node.current < count:
-            child = children[node.current]
-            before = child.status
-            result = child.execute_tick()
-            if result is RUNNING:
-                return RUNNING
-            if result is stop_on:
-                node.reset_children()
-                node.current = 0
-                return stop_on
-            if result is SKIPPED:
-                node.current += 1
-                node.skipped += 1
-            elif result is IDLE:
-                raise _idle_child(node)
-            else:
-                node.current += 1
-                if before is IDLE and node.current < count:
-                    return RUNNING   # BT.CPP's wake-up: the next child on the next tick
-        all_skipped = node.skipped == count
-        node.reset_children()
-        node.current = 0
-        node.skipped = 0
-        return SKIPPED if all_skipped else self.OTHERWISE
-
-
-class AsyncSequence(_AsyncOrdered, Sequence):
+class AsyncSequence(Sequence):
     """A Sequence that returns RUNNING after each child that succeeded in the tick it started, so the
     next child runs on the next tick: a chain of instant children can be halted between them."""
 
+    YIELDS = True
 
-class AsyncFallback(_AsyncOrdered, Fallback):
+
+class AsyncFallback(Fallback):
     """A Fallback that returns RUNNING after each child that failed in the tick it started, so the next
     child runs on the next tick."""
+
+    YIELDS = True
 
 
 def _element_parser(kind: PortType) -> Any:

@@ -30,10 +30,18 @@ def _idle_child(node: ControlNode) -> NodeError:
 
 class _Ordered(ControlNode):
     """Sequence and Fallback: tick children in order; the first child that returns `STOP_ON` ends the node
-    with that status, a child that returns the other status moves on, all done gives `OTHERWISE`."""
+    with that status, a child that returns the other status moves on, all done gives `OTHERWISE`.
+
+    With `YIELDS` (SequenceWithMemory; AsyncSequence, AsyncFallback: BT.CPP 4.10
+    ``async_sequence.cpp``, ``async_fallback.cpp``) the node gives the tick back after a child that
+    started and finished in the same tick, when children remain: the next one runs on the next tick
+    (BT.CPP's wake-up return). With `MEMORY` (SequenceWithMemory) a stop or a halt keeps the place:
+    the next start resumes at the child that had not finished."""
 
     STOP_ON: ClassVar[Status]
     OTHERWISE: ClassVar[Status]
+    YIELDS: ClassVar[bool] = False
+    MEMORY: ClassVar[bool] = False
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
@@ -44,22 +52,33 @@ class _Ordered(ControlNode):
         children = self.children
         count = len(children)
         stop_on = self.STOP_ON
+        yields = self.YIELDS
         if self.status is IDLE:
             self.skipped = 0
         _start(self)
+        # Only the first child of a tick can be one already running (resumed); every later one starts
+        # now, as do the children after it (they are idle until the node reaches them).
+        resumed = yields and self.current < count and children[self.current].status is not IDLE
         while self.current < count:
             result = children[self.current].execute_tick()  # type: ignore[attr-defined]
             if result is RUNNING:
                 return RUNNING
             if result is stop_on:
-                self.reset_children()
-                self.current = 0
+                if self.MEMORY:
+                    self.halt_children(self.current)
+                else:
+                    self.reset_children()
+                    self.current = 0
                 return stop_on
             if result is SKIPPED:
                 self.skipped += 1
             elif result is IDLE:
                 raise _idle_child(self)
             self.current += 1
+            if yields:
+                if not resumed and result is not SKIPPED and self.current < count:
+                    return RUNNING   # the wake-up: a child started and finished; the next one next tick
+                resumed = False
         all_skipped = self.skipped == count
         self.reset_children()
         self.current = 0
@@ -67,8 +86,9 @@ class _Ordered(ControlNode):
         return SKIPPED if all_skipped else self.OTHERWISE
 
     def halt(self) -> None:
-        self.current = 0
-        self.skipped = 0
+        if not self.MEMORY:
+            self.current = 0
+            self.skipped = 0
         super().halt()
 
 
@@ -80,44 +100,14 @@ class Sequence(_Ordered):
     OTHERWISE = SUCCESS
 
 
-class SequenceWithMemory(ControlNode):
+class SequenceWithMemory(_Ordered):
     """A Sequence that, after a failure or a halt, resumes at the child that had not finished instead of
     starting over."""
 
-    def __init__(self, name: str) -> None:
-        super().__init__(name)
-        self.current = 0
-        self.skipped = 0
-
-    def tick_status(self) -> TickResult:
-        children = self.children
-        count = len(children)
-        if self.status is IDLE:
-            self.skipped = 0
-        _start(self)
-        while self.current < count:
-            child = children[self.current]
-            before = child.status
-            result = child.execute_tick()  # type: ignore[attr-defined]
-            if result is RUNNING:
-                return RUNNING
-            if result is FAILURE:
-                self.halt_children(self.current)
-                return FAILURE
-            if result is SUCCESS:
-                self.current += 1
-                if before is IDLE and self.current < count:
-                    return RUNNING  # BT.CPP's wake-up: the next child runs on the next tick
-            elif result is SKIPPED:
-                self.current += 1
-                self.skipped += 1
-            else:
-                raise _idle_child(self)
-        all_skipped = self.skipped == count
-        self.reset_children()
-        self.current = 0
-        self.skipped = 0
-        return SKIPPED if all_skipped else SUCCESS
+    STOP_ON = FAILURE
+    OTHERWISE = SUCCESS
+    YIELDS = True
+    MEMORY = True
 
 
 class Fallback(_Ordered):
