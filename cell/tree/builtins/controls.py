@@ -52,14 +52,20 @@ class _Ordered(ControlNode):
         children = self.children
         count = len(children)
         stop_on = self.STOP_ON
-        yields = self.YIELDS
         if self.status is IDLE:
             self.skipped = 0
         _start(self)
-        # Only the first child of a tick can be one already running (resumed); every later one starts
-        # now, as do the children after it (they are idle until the node reaches them).
-        resumed = yields and self.current < count and children[self.current].status is not IDLE
-        while self.current < count:
+        first = self.current
+        if self.YIELDS:
+            # The wake-up: the node goes on past no child that started and finished in this tick. Only
+            # the first child of a tick can be one already running (resumed); every later one starts
+            # now. So this tick may reach the first child, one more if that one was resumed, and one
+            # more for each child that starts and is skipped; the children after it wait a tick.
+            resumed = first < count and children[first].status is not IDLE
+            limit = min(count, first + 1 + resumed)
+        else:
+            resumed, limit = False, count
+        while self.current < limit:
             result = children[self.current].execute_tick()  # type: ignore[attr-defined]
             if result is RUNNING:
                 return RUNNING
@@ -72,13 +78,13 @@ class _Ordered(ControlNode):
                 return stop_on
             if result is SKIPPED:
                 self.skipped += 1
+                if limit < count and not (resumed and self.current == first):
+                    limit += 1
             elif result is IDLE:
                 raise _idle_child(self)
             self.current += 1
-            if yields:
-                if not resumed and result is not SKIPPED and self.current < count:
-                    return RUNNING   # the wake-up: a child started and finished; the next one next tick
-                resumed = False
+        if self.current < count:
+            return RUNNING   # the wake-up: the next child runs on the next tick
         all_skipped = self.skipped == count
         self.reset_children()
         self.current = 0
