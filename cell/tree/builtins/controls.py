@@ -55,16 +55,15 @@ class _Ordered(ControlNode):
         if self.status is IDLE:
             self.skipped = 0
         _start(self)
-        first = self.current
+        limit = count
         if self.YIELDS:
             # The wake-up: the node goes on past no child that started and finished in this tick. Only
             # the first child of a tick can be one already running (resumed); every later one starts
             # now. So this tick may reach the first child, one more if that one was resumed, and one
             # more for each child that starts and is skipped; the children after it wait a tick.
+            first = self.current
             resumed = first < count and children[first].status is not IDLE
             limit = min(count, first + 1 + resumed)
-        else:
-            resumed, limit = False, count
         while self.current < limit:
             result = children[self.current].execute_tick()  # type: ignore[attr-defined]
             if result is RUNNING:
@@ -78,7 +77,7 @@ class _Ordered(ControlNode):
                 return stop_on
             if result is SKIPPED:
                 self.skipped += 1
-                if limit < count and not (resumed and self.current == first):
+                if limit < count and not (resumed and self.current == first):   # (only when YIELDS)
                     limit += 1
             elif result is IDLE:
                 raise _idle_child(self)
