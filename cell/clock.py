@@ -42,15 +42,20 @@ class WallClock:
 
     simulated = False
 
-    def __init__(self, step_s: float = 0.02) -> None:
+    def __init__(self, step_s: float = 0.02, speed: float = 1.0) -> None:
         if not step_s > 0:
             raise ValueError(f"clock step must be positive, got {step_s!r}")
+        if not speed > 0:
+            raise ValueError(f"clock speed must be positive, got {speed!r}")
         self.step_s = float(step_s)
+        # A simulated cell may run faster than real time (`cell daemon --sim --sim-speed K`): its station
+        # seconds pass K times as fast as the wall's, and its loop ticks K times as often.
+        self.speed = float(speed)
         self._origin = time.monotonic()
         self._next: float | None = None
 
     def now(self) -> float:
-        return time.monotonic() - self._origin
+        return (time.monotonic() - self._origin) * self.speed
 
     def advance(self, steps: int = 1) -> float:
         """Sleep until the next boundary of a fixed schedule (at most `steps` periods). A tick that

@@ -23,8 +23,8 @@ import sqlite3
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -193,9 +193,15 @@ class PartRecords:
         row = db.execute("SELECT COUNT(*) FROM parts WHERE station = ?", (self.station,)).fetchone()
         return f"{self.station}-{row[0] + 1:06d}"
 
+    def transaction(self) -> AbstractContextManager[sqlite3.Connection]:
+        """One write transaction on the station's database (committed at the end, rolled back on an
+        error): for a module that keeps its own table beside the records (cell.line.handoff)."""
+        return self._tx()
+
     def begin(self, *, part_type: str | None = None, location: str | None = None, step: str = "started",
-              **data: Any) -> str:
-        """Create the record of a new part (committed); returns its id."""
+              also: Callable[[sqlite3.Connection, str], None] | None = None, **data: Any) -> str:
+        """Create the record of a new part (committed); returns its id. `also(db, id)` writes in the same
+        transaction (a handed-over part taken from the inbox: both or neither)."""
         now_wall, now_station = time.time(), self._station_time()
         with self._tx() as db:
             part_id = self._next_id(db)
@@ -205,6 +211,8 @@ class PartRecords:
                         now_wall, now_station))
             db.execute("INSERT INTO steps VALUES (?, ?, ?, ?, ?, ?)",
                        (part_id, step, location, now_wall, now_station, _dumps(data or None)))
+            if also is not None:
+                also(db, part_id)
         return part_id
 
     def step(self, part_id: str, step: str, *, location: str | None = None, part_type: str | None = None,

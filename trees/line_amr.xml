@@ -14,8 +14,12 @@
           <WaitForDigitalInput name="deck sensor" signal="in1"/>
         </Parallel>
         <SetDigitalOutput name="not ready any more" signal="out0" value="false"/>
+        <!-- The part on the deck is this station's: its record (in a line of cells, with the part id
+             and the record of the cell it came from). -->
+        <TakeHandedPart name="take the part over" location="deck" part_type="part" part_id="{part_id}"/>
         <MoveTo name="to the start of the line" pose="line_start"/>
         <Sleep name="unload" msec="{unload_ms}"/>
+        <FinishPart name="delivered" part_id="{part_id}" verdict="accept" reasons="" destination="line_start"/>
       </Sequence>
     </KeepRunningUntilFailure>
   </BehaviorTree>

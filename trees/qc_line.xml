@@ -102,7 +102,8 @@
        warehouse area to the LD-90 mobile robot"). -->
   <BehaviorTree ID="StorageToAMR">
     <Sequence name="storage to the AMR">
-      <StoredPart name="the last part stored" slots_used="{slots_used}" pick_pose="{pick_pose}" via="{via}"/>
+      <StoredPart name="the last part stored" slots_used="{slots_used}" pick_pose="{pick_pose}" via="{via}"
+                  slot="{stored_slot}"/>
       <MoveTo name="over the storage" joints="{via}"/>
       <Pick name="take it from storage" pose="{pick_pose}" approach_mm="50"/>
       <!-- Its record was finished when it was stored; the slot is free again. -->
@@ -134,6 +135,8 @@
              _onSuccess="put_down_cut := false"/>
       <FinishPart name="record its fate" part_id="{part_id}" verdict="{verdict}" reasons="{reasons}"
                   destination="amr" _skipIf="from_storage"/>
+      <!-- In a line of cells (cell line) the AMR is the next cell's: the part goes over to it. -->
+      <HandOver name="hand it over" part_id="{part_id}" from_storage="{from_storage}" slot="{stored_slot}"/>
       <SetDigitalOutput name="part placed" signal="digital_out1" value="true"/>
       <WaitForDigitalInput name="the AMR took it" signal="digital_in2" level="false" timeout_ms="10000"/>
       <SetDigitalOutput name="placed: back to 0" signal="digital_out1" value="false"/>

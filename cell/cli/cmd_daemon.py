@@ -33,6 +33,8 @@ def register(cli: CommandSet) -> None:
     p.add_argument("--sim", action="store_true", help="simulate every device on the station's [sim] world, in "
                                                       "real time (enables the test-only /api/sim/hook)")
     p.add_argument("--seed", type=int, default=None, help="seed of the simulated world (default: the station's)")
+    p.add_argument("--sim-speed", type=float, default=1.0, metavar="K", dest="sim_speed",
+                   help="with --sim and a line file: run the station clock K times faster than the wall's")
     p.add_argument("--port", type=int, default=None, metavar="P",
                    help="control API port (default: [daemon] port, else 8470; 0 picks a free one)")
     p.add_argument("--host", default=None, metavar="H",
@@ -101,8 +103,17 @@ def cmd_daemon(args: argparse.Namespace) -> int:
         station=args.station, sim=args.sim, seed=args.seed, host=args.host, port=args.port,
         db=Path(args.db) if args.db else None, stop_timeout_s=args.stop_timeout, autostart=args.autostart,
         token_file=Path(args.token_file) if args.token_file else None, recording=recording,
-        opcua=args.opcua, mqtt=args.mqtt, cell=args.cell))
+        opcua=args.opcua, mqtt=args.mqtt, cell=args.cell, sim_speed=_sim_speed(args)))
     return daemon.run()
+
+
+def _sim_speed(args: argparse.Namespace) -> float:
+    speed = float(args.sim_speed)
+    if not 0.1 <= speed <= 100.0:
+        raise CellError(f"--sim-speed {speed:g}: a factor 0.1..100")
+    if speed != 1.0 and not args.sim:
+        raise CellError("--sim-speed runs a simulated line faster than real time: it needs --sim")
+    return speed
 
 
 def cmd_ctl(args: argparse.Namespace) -> int:

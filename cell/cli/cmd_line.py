@@ -21,6 +21,8 @@ def register(cli: CommandSet) -> None:
     p.add_argument("line", metavar="LINE", help="a line file with a [cells] table (a name in trees/ or a path)")
     p.add_argument("--sim", action="store_true", help="every cell simulates its own share of the line's world")
     p.add_argument("--seed", type=int, default=None, help="seed of the simulated worlds (default: the line's)")
+    p.add_argument("--sim-speed", type=float, default=1.0, metavar="K", dest="sim_speed",
+                   help="with --sim: every cell's station clock runs K times faster than the wall's")
     p.add_argument("--port", type=int, default=0, metavar="P", help="the line's control API port (default: a "
                                                                    "free one; it is logged)")
     p.add_argument("--opcua", default=None, metavar="ENDPOINT",
@@ -47,6 +49,8 @@ def cmd_line(args: argparse.Namespace) -> int:
 
     if not 0 <= args.port <= 65535:
         raise CellError(f"--port {args.port}: a port is 0..65535 (0 picks a free one)")
+    if not 0.1 <= args.sim_speed <= 100.0 or (args.sim_speed != 1.0 and not args.sim):
+        raise CellError(f"--sim-speed {args.sim_speed:g}: a factor 0.1..100, with --sim")
     if args.parts is not None and args.parts < 1:
         raise CellError("--parts must be at least 1")
     if args.opcua or args.mqtt:
@@ -64,6 +68,6 @@ def cmd_line(args: argparse.Namespace) -> int:
     configure_logging(verbose=args.verbose)
     supervisor = LineSupervisor(config, cells, SupervisorOptions(
         sim=args.sim, seed=args.seed, port=args.port, opcua=args.opcua, start=not args.no_start,
-        parts=args.parts, max_run_s=args.max_run_s, mqtt=args.mqtt,
+        parts=args.parts, max_run_s=args.max_run_s, mqtt=args.mqtt, sim_speed=args.sim_speed,
         data_dir=Path(args.data_dir) if args.data_dir else None))
     return supervisor.run()

@@ -58,6 +58,7 @@ class LineDaemon:
         self._autostart: str | None = None
         self.plant: Any = None   # cell.plant.unit.PlantUnit with --opcua / --mqtt
         self.line_name = ""
+        self.handoff: Any = None   # cell.line.handoff.Handoff of a cell with a next or an upstream cell
 
     def run(self) -> int:
         from cell.clock import WallClock
@@ -69,9 +70,12 @@ class LineDaemon:
         opts = self.options
         config = load_line_config(self.path)
         self.line_name = config.name
+        plan = None
         if opts.cell is not None:   # one cell of a line of cells (cell line LINE: cell.line.supervisor)
-            from cell.line.cells import cell_line_config
+            from cell.line.cells import cell_line_config, read_cells
+            from cell.line.handoff import handoff_plan
 
+            plan = handoff_plan(config.name, read_cells(config), opts.cell)
             config = cell_line_config(config, opts.cell)
         token_path = opts.token_file or default_token_path()
         token, created = load_or_create_token(token_path)
@@ -80,9 +84,12 @@ class LineDaemon:
         session = RunSession(RunSettings(
             sim=opts.sim, seed=opts.seed, report_recovered=False, recording=RecordingRequest.from_args(opts.recording),
             run_info=lambda key: {"daemon": True, "pid": os.getpid(), "seed": opts.seed, "line": key}))
-        clock = WallClock(1.0 / config.tick_hz)
+        clock = WallClock(1.0 / config.tick_hz, speed=opts.sim_speed)
+        services = session.services
+        if plan is not None and plan.active:
+            services = self._handoff_services(session.services, plan, next(iter(config.stations)))
         self.line = line = Line(config, NodeRegistry.default(), LineOptions(
-            sim=opts.sim, seed=opts.seed, services=session.services, clock=clock))
+            sim=opts.sim, seed=opts.seed, services=services, clock=clock))
         session.attach(line)
         try:
             line.build()
@@ -92,7 +99,8 @@ class LineDaemon:
             self.plant = self._plant(token_path, session.records)
             if self.plant is not None:
                 self.plant.start()
-            self.loop = FixedRateLoop(config.tick_hz, late_after_s=self.settings.late_tick_s)
+            self._start_handoff()
+            self.loop = FixedRateLoop(config.tick_hz * opts.sim_speed, late_after_s=self.settings.late_tick_s)
             self._install_signals()
             api.start()
             self.url = api.url
@@ -104,6 +112,8 @@ class LineDaemon:
             self.loop.run(self._tick)
         finally:
             api.close()
+            if self.handoff is not None:
+                self.handoff.close()
             if self.plant is not None:
                 self.plant.close()
             self._restore_signals()
@@ -126,6 +136,8 @@ class LineDaemon:
         for request in self.requests.drain():
             controller.apply(request)
         if line.world is not None:
+            if self.handoff is not None:
+                self._handoff_world(line.world, line.clock.now())
             line.world.step(line.clock.now())   # once per tick, before any station (cell.station.line)
         line.ticks += 1
         controller.tick()
@@ -172,6 +184,45 @@ class LineDaemon:
         return PlantUnit(settings, first.controller, records, Path(records.path), self.ask, token_path,
                          topic_station=topic_station)
 
+    # -- the part handoff of a cell of a line (cell.line.handoff) --------------------------------------
+    def _handoff_services(self, services: Any, plan: Any, unit_key: str) -> Any:
+        """The cell's unit station (its first: the one whose outbox the MQTT publisher sends) also gets
+        the handoff service."""
+        from cell.line.handoff import Handoff
+
+        def with_handoff(key: str, config: Any) -> dict[str, Any]:
+            found: dict[str, Any] = services(key, config)
+            if key == unit_key:
+                self.handoff = Handoff(plan, found["records"], config.name)
+                found = {**found, "handoff": self.handoff}
+            return found
+        return with_handoff
+
+    def _start_handoff(self) -> None:
+        handoff, opts = self.handoff, self.options
+        if handoff is None:
+            return
+        broker = opts.mqtt or (self.plant.settings.mqtt if self.plant is not None else None)
+        if not broker:
+            log.warning("cell %s hands parts over through the broker, and has none (--mqtt URL): its exit stays "
+                        "closed and its entry empty", opts.cell)
+            return
+        handoff.start(broker)
+        if self.plant is not None:
+            self.plant.tracker.blocked_by.append(handoff.blocked)
+            self.plant.tracker.starved_by.append(handoff.starved)
+
+    def _handoff_world(self, world: Any, now: float) -> None:
+        """In --sim: the parts that reached the entry into the world, and whether the exit is open."""
+        handoff = self.handoff
+        receive = getattr(world, "receive_part", None)
+        if receive is not None and handoff.plan.upstream:
+            for arrival in handoff.arrivals(now):
+                receive(arrival.part, arrival.part_type)
+        open_exit = getattr(world, "exit_open", None)
+        if open_exit is not None and handoff.plan.exit_to is not None:
+            open_exit(handoff.exit_open())
+
     def _on_state(self, change: StateChange) -> None:
         log.info("line: %s -> %s", change.old.name, change.new.name)
 
@@ -200,7 +251,8 @@ class LineDaemon:
                 "started_wall": self.started_wall, "state": controller.state_name(),
                 "stations": stations, "alarms": self._alarms(active_only=True),
                 "ticks": self.loop.stats.summary() if self.loop is not None else None,
-                "plant": self.plant.status() if self.plant is not None else None}
+                "plant": self.plant.status() if self.plant is not None else None,
+                "handoff": self.handoff.status() if self.handoff is not None else None}
 
     def alarms(self) -> dict[str, Any]:
         return {"active": self._alarms(active_only=True), "history": self._alarms(active_only=False)}

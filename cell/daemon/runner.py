@@ -65,6 +65,7 @@ class DaemonOptions:
     opcua: str | None = None     # --opcua: "" for the station's [plant] endpoint, None: no OPC UA server
     mqtt: str | None = None      # --mqtt: "" for the station's [plant] broker, None: no MQTT
     cell: str | None = None      # --cell: one cell of a line file's [cells] (cell.line.cells)
+    sim_speed: float = 1.0       # --sim-speed: a simulated line's station clock K times the wall's
 
 
 class Daemon:
@@ -112,6 +113,8 @@ class Daemon:
             return LineDaemon(opts, line_path).run()
         if opts.cell is not None:
             raise CellError(f"--cell {opts.cell}: {opts.station} is a station file; --cell picks a cell of a line file")
+        if opts.sim_speed != 1.0:
+            raise CellError(f"--sim-speed: {opts.station} is a station file; a faster clock is a simulated line's")
         config = load_station_config(opts.station)
         self.settings = settings = read_daemon_settings(config).overridden(
             host=opts.host, port=opts.port, stop_timeout_s=opts.stop_timeout_s, autostart=opts.autostart)

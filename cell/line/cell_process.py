@@ -29,7 +29,7 @@ def _die_with_parent() -> None:   # runs in the child between fork and exec
 
 class CellProcess:
     def __init__(self, name: str, line_path: Path, endpoint: str, data_dir: Path, *, sim: bool,
-                 seed: int | None = None, mqtt: str | None = None) -> None:
+                 seed: int | None = None, mqtt: str | None = None, sim_speed: float = 1.0) -> None:
         self.name = name
         self.line_path = line_path
         self.endpoint = endpoint
@@ -37,6 +37,7 @@ class CellProcess:
         self.sim = sim
         self.seed = seed
         self.mqtt = mqtt
+        self.sim_speed = sim_speed
         self.proc: subprocess.Popen[bytes] | None = None
         self.starts = 0
         self._log: IO[bytes] | None = None
@@ -58,6 +59,8 @@ class CellProcess:
             argv += ["--seed", str(self.seed)]
         if self.mqtt is not None:
             argv += ["--mqtt", self.mqtt]
+        if self.sim_speed != 1.0:
+            argv += ["--sim-speed", f"{self.sim_speed:g}"]
         return argv
 
     def start(self) -> None:

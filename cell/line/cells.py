@@ -11,7 +11,9 @@ wired I/O with a relay's delay, which a safety function may not route over a net
     [cells.qc]
     stations = ["ur5", "scara"]            # keys of [line.stations]; every station in exactly one cell
     spawn = true                           # a `cell daemon` process on this machine ...
-    next = "amr"                           # the cell this one feeds (the flow of parts)
+    next = "amr"                           # the cell this one feeds (the flow of parts) ...
+    buffer = 4                             # ... through a buffer of this many parts (handed over, not taken)
+    transport_s = 5.0                      # ... each part reaching the next cell's entry this long after
     hold_upstream_on = ["blocked"]         # this cell blocked, starved, held or unreachable: Hold upstream
     stop_line_on = ["aborted"]             # this cell stopped, aborted or unreachable: Stop the whole line
 
@@ -47,6 +49,8 @@ class CellSpec:
     hold_upstream_on: tuple[str, ...]
     stop_line_on: tuple[str, ...]
     line: int | None = None
+    buffer: int = 4                   # parts between this cell's exit and `next`'s entry at most
+    transport_s: float = 0.0          # station seconds from this cell's exit to `next`'s entry (in --sim)
 
 
 @dataclass(frozen=True)
@@ -153,11 +157,17 @@ def _read_cell(t: Params, name: str, config: LineConfig) -> CellSpec:
     nxt = t.get_str("next", None)
     if nxt == name:
         raise t.error("next", "a cell does not feed itself")
+    buffer = t.get_int("buffer", 4, min=1)
+    transport_s = t.get_float("transport_s", 0.0, min=0.0)
+    if nxt is None:
+        for key in ("buffer", "transport_s"):
+            if key in t.data:
+                raise t.error(key, "the buffer and transport to the next cell: this cell has no `next`")
     hold = _causes(t, "hold_upstream_on", HOLD_CAUSES, ["blocked", "unreachable"])
     stop = _causes(t, "stop_line_on", STOP_CAUSES, ["aborted"])
     t.finish()
     return CellSpec(name, tuple(stations), spawn, endpoint, port, nxt, hold, stop,
-                    config.source.line_of(["cells", name]))
+                    config.source.line_of(["cells", name]), buffer, transport_s)
 
 
 def _causes(t: Params, key: str, allowed: tuple[str, ...], default: list[str]) -> tuple[str, ...]:

@@ -73,6 +73,7 @@ class SupervisorOptions:
     max_run_s: float | None = None       # a bound on the whole run (tests, benchmarks)
     token_file: Path | None = None
     mqtt: str | None = None              # every spawned cell publishes to this broker (cell/<line>/<cell>/...)
+    sim_speed: float = 1.0               # --sim: the cells' station clocks this many times the wall's
 
 
 @dataclass
@@ -143,7 +144,8 @@ class LineSupervisor:
             if spec.spawn:
                 endpoint = f"opc.tcp://127.0.0.1:{spec.port or free_port()}"
                 process = CellProcess(spec.name, self.config.path, endpoint, self.data_dir / spec.name,
-                                      sim=self.options.sim, seed=self.options.seed, mqtt=self.options.mqtt)
+                                      sim=self.options.sim, seed=self.options.seed, mqtt=self.options.mqtt,
+                                      sim_speed=self.options.sim_speed)
                 link = CellLink(spec.name, endpoint, unit, None)
             else:
                 assert spec.endpoint is not None

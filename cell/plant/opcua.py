@@ -42,7 +42,7 @@ from cell.plant.packtags import PackTagsTracker, UnitTags
 from cell.plant.settings import check_endpoint
 
 log = logging.getLogger("cell.plant")
-START_TIMEOUT_S = 30.0
+START_TIMEOUT_S = 120.0   # building the address space is CPU work: 35-40 s seen on a machine at load average 20
 STOP_TIMEOUT_S = 10.0
 Ask = Callable[..., dict[str, Any]]
 

@@ -13,6 +13,7 @@ What each tag means here (OPC 30050 §6.3.3 Status, §6.3.4 Admin):
   ``CurMachSpeed``: parts finished in the last 60 s of station time while in Execute, per minute.
 - ``EquipmentBlocked``: an alarm of a code in ``[plant] blocked_alarms`` is active (a full storage).
   ``EquipmentStarved``: in Execute, the node named ``[plant] starved_node`` is running (waiting for a part).
+  A cell of a line adds its handoff's (`blocked_by`, `starved_by`: a full buffer, an empty entry).
 - ``ProdProcessedCount`` / ``ProdDefectiveCount``: one `PackMLCountDataType` each, ``Count`` this
   daemon run, ``AccCount`` every run of the station's records; defective = not accepted
   (`cell.daemon.counters.ACCEPTED_VERDICTS`).
@@ -98,6 +99,8 @@ class PackTagsTracker:
         self.station_name = station.config.name
         self.blocked_alarms = frozenset(blocked_alarms)
         self.starved_node = starved_node
+        self.blocked_by: list[Any] = []     # more reasons, each a callable -> bool (cell.line.handoff)
+        self.starved_by: list[Any] = []
         self.design_speed = float(design_speed)
         self._lock = threading.Lock()   # mach_speed is set from the OPC UA thread
         self._mach_speed = float(design_speed)
@@ -190,11 +193,15 @@ class PackTagsTracker:
             design_speed=self.design_speed)
 
     def _blocked(self) -> bool:
+        if any(check() for check in self.blocked_by):
+            return True
         if not self.blocked_alarms:
             return False
         return any(a.code in self.blocked_alarms for a in self.controller.station.alarms.active())
 
     def _starved(self, state: PackMLState) -> bool:
+        if state is S.Execute and any(check() for check in self.starved_by):
+            return True
         if self.starved_node is None or state is not S.Execute:
             return False
         tree = self.controller.station.tree

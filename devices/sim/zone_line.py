@@ -40,6 +40,17 @@ on the pallet (the local storage) or on the AMR's deck (``deck_size`` around the
 the dock). The QC cell's places are mirrored here (``reject_bin`` added), so every part still has
 one place in the line; the sensors ``pallet_full`` and ``pallet_empty`` read its pallet. The UR5's
 base is the QC cell's robot frame (line frame minus ``ur5_base``).
+
+**One cell of a line of cells.** ``cell line`` runs the QC station with its SCARA as one cell and the
+AMR as another (`cell.line.cells` cuts ``[sim]`` down to each cell's stations), each in its own
+process with its own copy of this world, and the parts cross between them through the broker
+(`cell.line.handoff`). Without the AMR, the dock is the cell's **exit**: a transfer table at the dock
+where the UR5 puts accepted parts down; the world says "ready" on the inputs ``[sim.exit] ready``
+names (the AMR's ready on the UR5's ``digital_in2``) while the table is empty and the exit is open
+(`exit_open`: the buffer to the next cell has room), and the part leaves the table ``clear_s`` after
+it was put there (handed over). Without arms, the dock is the AMR cell's **entry**: a part handed
+over reaches it (`receive_part`, in the order sent, after the transport delay) and is put on the
+AMR's deck while the AMR stands at the dock; no parts are made at the SCARA's source.
 """
 
 from __future__ import annotations
@@ -76,7 +87,8 @@ UR_DIGITAL: dict[str, Direction] = {**{f"digital_in{i}": "in" for i in range(8)}
                                     **{f"digital_out{i}": "out" for i in range(8)}}
 IO_MODULE: dict[str, Direction] = {**{f"in{i}": "in" for i in range(8)}, **{f"out{i}": "out" for i in range(8)}}
 WIFI_IO: dict[str, Direction] = {**{f"in{i}": "in" for i in range(4)}, **{f"out{i}": "out" for i in range(4)}}
-SENSORS = ("slot_full", "source_part", "storage_any", "storage_full", "deck_full", "pallet_full", "pallet_empty")
+SENSORS = ("slot_full", "source_part", "storage_any", "storage_full", "deck_full", "pallet_full", "pallet_empty",
+           "exit_ready")
 QC_SENSORS = ("pallet_full", "pallet_empty")     # only with a QC station ([sim.qc])
 # Places where a part's journey through the line ends.
 FINAL = ("delivered", "dropped", "reject_bin")
@@ -257,6 +269,16 @@ class ZoneLineWorld(World):
         self._qc_seed = ctx.seed
         self.qc: QCCellWorld | None = None
         self.qc_station_name: str | None = None
+        exit_table = p.table("exit", {})
+        self._exit_targets = exit_table.raw("ready", [])
+        if not isinstance(self._exit_targets, list) or not all(isinstance(t, str) and "." in t
+                                                               for t in self._exit_targets):
+            raise exit_table.error("ready", "expected a list of \"STATION.INPUT\"")
+        self._exit_clear_s = exit_table.get_float("clear_s", 1.0, min=0.0)
+        exit_table.finish()
+        self._exit_open = False          # told by the cell's daemon (cell.line.handoff)
+        self._exit_since: float | None = None
+        self.entry_mode = False          # decided in ready(): an AMR and no arms
         self.sensor_table = p.table("sensors", {})
         self.sensor_targets: dict[str, list[tuple[str, str]]] = {}
         for name in list(self.sensor_table.keys()):
@@ -315,9 +337,29 @@ class ZoneLineWorld(World):
                     self.wiring.connect(self.sensors, name, self.sides[station], signal)
                 except ValueError as exc:
                     raise self.sensor_table.error(name, str(exc)) from None
+        self.entry_mode = self.amr is not None and not self.arms_by_station
+        if self.amr is None and self._exit_targets:
+            self.sensor_targets["exit_ready"] = [(t.split(".", 1)[0], t.split(".", 1)[1]) for t in self._exit_targets]
+            for t in self._exit_targets:
+                station, signal = t.split(".", 1)
+                if station not in self.sides:
+                    raise ValueError(f"[sim.exit] ready: station {station!r} has no I/O on the simulated line")
+                self.wiring.connect(self.sensors, "exit_ready", self.sides[station], signal)
         for sensor in self.sensor_targets:
             self._sensed[sensor] = self._sensor(sensor)
             self.sensors.write(sensor, self._sensed[sensor])
+
+    # -- a cell of a line of cells (cell.line.handoff) -------------------------------------------------
+    def exit_open(self, open_: bool) -> None:
+        """The buffer to the next cell has room (the daemon says so every tick)."""
+        self._exit_open = open_
+
+    def receive_part(self, part_id: str, part_type: str | None = None) -> None:
+        """A part handed over by the cell upstream has reached the entry (the dock): it waits there."""
+        part = LinePart(part_id, "", self.geo.dock)
+        self.parts.append(part)
+        self._by_id[part.id] = part
+        self._put(part, "entry")
 
     # -- devices ------------------------------------------------------------------------------------
     def build_device(self, station: str, ctx: BuildContext) -> Any:
@@ -469,8 +511,12 @@ class ZoneLineWorld(World):
             self.storage_peak = max(self.storage_peak, len(self._places[where]))
 
     def _deck(self) -> Pose | None:
-        """Where a part goes on the AMR's deck now; None unless the AMR stands at the dock."""
+        """Where a part goes on the AMR's deck now; None unless the AMR stands at the dock (or, in a cell
+        without the AMR, the exit's table is empty and open)."""
         amr = self.amr
+        if amr is None and self._exit_targets:
+            exit_free = self._exit_open and not self._at("amr")
+            return Pose(self.geo.dock.x, self.geo.dock.y, self.geo.deck_mm) if exit_free else None
         if amr is None or amr.moving:
             return None
         p = amr.tcp_pose()
@@ -527,6 +573,8 @@ class ZoneLineWorld(World):
             return bool(self._at("storage"))
         if name == "deck_full":
             return bool(self._at("amr"))
+        if name == "exit_ready":
+            return self._deck() is not None
         if name in QC_SENSORS:
             assert self.qc is not None
             return self.qc.pallet_full if name == "pallet_full" else self.qc.pallet_empty
@@ -543,7 +591,11 @@ class ZoneLineWorld(World):
         if self.amr is not None:
             self.amr.step(now)
             self._deliver(now)
-        more = self.max_parts == 0 or len(self.parts) < self.max_parts
+            if self.entry_mode and self._at("entry") and not self._at("amr") and self._deck() is not None:
+                self._put(self._at("entry")[0], "amr")   # the oldest waiting part onto the deck
+        elif self._exit_targets:
+            self._clear_exit(now)
+        more = (self.max_parts == 0 or len(self.parts) < self.max_parts) and not self.entry_mode
         if more and not self._at("source") and now - self._last_taken >= self.part_every_s - 1e-9:
             self._new_part()
         for sensor in self.sensor_targets:
@@ -597,6 +649,24 @@ class ZoneLineWorld(World):
         assert amr is not None
         if amr.moving or amr.tcp_pose().distance_to(self.geo.line_start) > self.geo.catch_mm:
             return
+        if self.qc is not None:
+            self.delivered.extend(self.qc.take_away(now))   # the line's places follow the QC cell's
+            return
+        for part in list(self._at("amr")):
+            self._put(part, "delivered")
+            self.delivered.append(part.id)
+
+    def _clear_exit(self, now: float) -> None:
+        """A part on the exit's table leaves the cell `clear_s` after it was put there (it was handed
+        over to the next cell when it was put down): delivered, as far as this cell's world goes."""
+        if not self._at("amr"):
+            self._exit_since = None
+            return
+        if self._exit_since is None:
+            self._exit_since = now
+        if now - self._exit_since < self._exit_clear_s - 1e-9:
+            return
+        self._exit_since = None
         if self.qc is not None:
             self.delivered.extend(self.qc.take_away(now))   # the line's places follow the QC cell's
             return

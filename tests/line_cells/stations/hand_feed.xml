@@ -1,0 +1,14 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- The handoff tests' upstream station (see hand_feed.toml). -->
+<root BTCPP_format="4" main_tree_to_execute="Main">
+  <BehaviorTree ID="Main">
+    <KeepRunningUntilFailure>
+      <Sequence>
+        <TakeHandedPart name="a new part" part_type="block" location="in" part_id="{part_id}"/>
+        <Sleep name="work on it" msec="{work_ms}"/>
+        <FinishPart name="done here" part_id="{part_id}" verdict="accept" reasons="" destination="exit"/>
+        <HandOver name="to the next cell" part_id="{part_id}"/>
+      </Sequence>
+    </KeepRunningUntilFailure>
+  </BehaviorTree>
+</root>
