@@ -388,6 +388,11 @@ def _cannot_write_beside(p: Path) -> bool:
     return not os.access(p, os.W_OK)
 
 
+def read_query(path: str | Path, query: str) -> list[tuple[Any, ...]]:
+    """Rows of `query` on a station database, read-only (`CellError` naming the file when it cannot)."""
+    return _read_only(path, query)
+
+
 def read_all_parts(path: str | Path) -> list[PartRecord]:
     """Every record in a database file (all stations), for `cell parts`; read-only."""
     rows = _read_only(path, f"SELECT {', '.join(PART_COLUMNS)} FROM parts ORDER BY started_wall, id")

@@ -24,10 +24,20 @@ def register(cli: CommandSet) -> None:
     p.add_argument("--steps", action="store_true",
                    help="each part's steps with their timestamps: with --json a \"steps\" list per part, with "
                         "--csv one row per step (part_id, step, location, wall, station_time, data)")
+    p.add_argument("--genealogy", metavar="PART",
+                   help="one part's records across the cells of a line (--line LINE): the line's part id, "
+                        "CELL:RECORD of the cell it entered; exit 1 when incomplete, each problem on stderr")
+    p.add_argument("--line", metavar="LINE", help="with --genealogy: the line file whose cells' databases to read")
+    p.add_argument("--data-dir", metavar="DIR", dest="data_dir",
+                   help="with --genealogy: the cells' data directories (default: <data dir>/line/<line>, as "
+                        "`cell line` keeps them)")
 
 
 def cmd_parts(args: argparse.Namespace) -> int:
     from cell.records import default_db_path, read_all_parts, read_all_steps, steps_csv, to_csv
+
+    if args.genealogy is not None or args.line is not None:
+        return _genealogy(args)
 
     if args.db:
         path = args.db
@@ -68,3 +78,30 @@ def cmd_parts(args: argparse.Namespace) -> int:
                   f"{r.destination or r.location or '-':14}  {reasons}")
         print(f"{len(records)} part(s) in {path}", file=sys.stderr)
     return 0
+
+
+def _genealogy(args: argparse.Namespace) -> int:
+    from cell.line.cells import read_cells
+    from cell.line.genealogy import dumps, format_genealogy, genealogy
+    from cell.records import default_data_dir
+    from cell.station.config import find_station
+    from cell.station.line import is_line_file, load_line_config
+
+    if args.genealogy is None or args.line is None:
+        raise CellError("--genealogy PART and --line LINE go together (one part, the line whose cells hold it)")
+    if not args.genealogy.strip():
+        raise CellError("--genealogy: give a part id (CELL:RECORD, as `cell parts --db` shows the first cell's)")
+    path = find_station(args.line)
+    if not is_line_file(path):
+        raise CellError(f"{path}: not a line file (no [line] table)")
+    config = load_line_config(path)
+    cells = read_cells(config)
+    cells_dir = Path(args.data_dir) if args.data_dir else default_data_dir() / "line" / config.name
+    found = genealogy(config, cells, cells_dir, args.genealogy.strip(), sim=args.sim)
+    if args.json:
+        print(dumps(found))
+    else:
+        print(format_genealogy(found))
+    for problem in found.problems:
+        print(f"{args.genealogy}: {problem}", file=sys.stderr)
+    return 0 if found.complete else 1

@@ -6,8 +6,10 @@
   and the upstream record it comes from.
 
 A station that is not the end of a cell of a line (``cell run LINE`` runs every station in one
-process, and hands parts over through the shared world) has no handoff service: `HandOver` then only
-logs, and `TakeHandedPart` begins a record of its own (no upstream reference: none crossed a cell).
+process, and the parts move through the shared world) has no handoff service: `HandOver` then only
+logs, and `TakeHandedPart` succeeds with no record (``part_id`` empty: the part's record is the
+station's that made it, as before). A station that enters parts into a line of cells (a handoff
+service with no upstream cell) begins a record of its own for each.
 """
 
 from __future__ import annotations
@@ -75,8 +77,9 @@ class TakeHandedPart(Skill):
         records = self.ctx.services.get("records")
         location = str(self.get_input("location"))
         if handoff is None or not handoff.plan.upstream:
-            if records is None:
+            if records is None or handoff is None:
                 self.set_output("part_id", "")
+                self.set_output("part", "")
                 return SUCCESS
             record = records.begin(part_type=str(self.get_input("part_type")) or None, location=location,
                                    step="taken_over")

@@ -20,7 +20,8 @@ def test_the_line_of_seed_004_is_two_cells_started_downstream_first() -> None:
     assert cells.cells["amr"].stations == ("amr",)
     assert cells.start_order == ("amr", "qc")
     assert cells.upstream_of("amr") == ["qc"]
-    assert cells.output == "qc"
+    assert cells.output == "amr"                             # the parts the AMR delivered leave the line
+    assert (cells.cells["qc"].buffer, cells.cells["qc"].transport_s) == (3, 2.0)
 
 
 def test_a_cell_keeps_its_own_stations_wires_and_world() -> None:
@@ -36,6 +37,16 @@ def test_a_cell_keeps_its_own_stations_wires_and_world() -> None:
     assert "qc" not in amr.sim.params.data                  # [sim.qc] names station ur5
     assert set(amr.sim.params.data.get("volumes", {})) == set()
     assert amr.sim.params.data["sensors"] == {"deck_full": ["amr.in1"]}
+    assert qc.sim.params.data["exit"]["ready"] == ["ur5.digital_in2"]   # the dock is the QC cell's exit
+    assert "ready" not in amr.sim.params.data.get("exit", {})
+
+
+def test_a_buffer_belongs_to_a_cell_with_a_next_one(tmp_path: Path) -> None:
+    path = _line(tmp_path, '[cells.qc]\nstations = ["ur5", "scara"]\nspawn = true\nnext = "amr"\nbuffer = 0\n\n'
+                           '[cells.amr]\nstations = ["amr"]\nspawn = true\ntransport_s = 1.0\n')
+    errors = _errors(path)
+    assert any(":" in e and "buffer" in e for e in errors)
+    assert any("transport_s" in e and "has no `next`" in e for e in errors)
 
 
 def _line(tmp_path: Path, cells: str) -> Path:

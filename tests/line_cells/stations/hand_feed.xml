@@ -6,8 +6,10 @@
       <Sequence>
         <TakeHandedPart name="a new part" part_type="block" location="in" part_id="{part_id}"/>
         <Sleep name="work on it" msec="{work_ms}"/>
-        <FinishPart name="done here" part_id="{part_id}" verdict="accept" reasons="" destination="exit"/>
+        <!-- Handed over first (it waits there while the buffer is full), then its record finished:
+             a kill while it waits leaves it interrupted here, not lost between the cells. -->
         <HandOver name="to the next cell" part_id="{part_id}"/>
+        <FinishPart name="done here" part_id="{part_id}" verdict="accept" reasons="" destination="exit"/>
       </Sequence>
     </KeepRunningUntilFailure>
   </BehaviorTree>
