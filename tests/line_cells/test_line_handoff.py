@@ -68,6 +68,24 @@ def _db(line: Supervisor, cell: str) -> Path:
     return _cells_dir(line) / cell / f"hand_{cell}-sim.sqlite"
 
 
+def _brought_back(line: Supervisor, cell: str, pid: int, timeout_s: float = 300.0) -> dict[str, Any]:
+    """The killed cell restarted and the line in Execute again. A part the kill interrupted makes the
+    restarted daemon refuse Reset until an operator acknowledges it (cell.daemon.recovery): the test is
+    the operator, and acknowledges whenever the supervisor says it waits for that."""
+    deadline = time.monotonic() + timeout_s
+    last_ack = 0.0
+    while time.monotonic() < deadline:
+        s = line.status()
+        if s is not None and _cell(s, cell)["pid"] != pid:
+            if _executing(s):
+                return s
+            if "acknowledged" in (_cell(s, cell)["waiting_for"] or "") and time.monotonic() - last_ack > 5.0:
+                ctl(_cells_dir(line) / cell, "ack")
+                last_ack = time.monotonic()
+        time.sleep(0.5)
+    raise AssertionError(f"not within {timeout_s:g} s: {cell} restarted and the line in Execute\n{line.tail()}")
+
+
 def _more(line: Supervisor, n: int, what: str) -> dict[str, Any]:
     base = _done(line.until(_executing, f"the line in Execute ({what})", 240))
     return line.until(lambda s: _executing(s) and _done(s) >= base + n, f"{n} more parts out ({what})", 240)
@@ -111,14 +129,7 @@ def test_a_cell_killed_with_parts_in_flight_restarts_alone(line: Supervisor, cel
     pid = _cell(before, cell)["pid"]
     other = "feed" if cell == "pack" else "pack"
     os.kill(pid, signal.SIGKILL)
-    # A part the kill interrupted: the restarted daemon refuses Reset until an operator acknowledges it
-    # (cell.daemon.recovery); the test is the operator.
-    back = line.until(lambda s: _cell(s, cell)["pid"] != pid and (
-        _executing(s) or "acknowledged" in (_cell(s, cell)["waiting_for"] or "")), f"{cell} restarted", 240)
-    if not _executing(back):
-        ctl(_cells_dir(line) / cell, "ack")
-    after = line.until(lambda s: _cell(s, cell)["pid"] != pid and _executing(s), f"{cell} restarted, the line on",
-                       240)
+    after = _brought_back(line, cell, pid)
     assert not pid_alive(pid)
     assert _cell(after, other)["pid"] == _cell(before, other)["pid"]   # the other cell went on
     _more(line, 20, f"after the kill of {cell}")
