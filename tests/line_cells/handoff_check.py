@@ -29,6 +29,7 @@ class Accounting:
     complete: int = 0
     in_buffer: list[str] = field(default_factory=list)      # received downstream, not taken yet
     in_outbox: list[str] = field(default_factory=list)      # not published yet when the line stopped
+    in_work: list[str] = field(default_factory=list)        # taken downstream, its record cut by the stop
     lost: list[str] = field(default_factory=list)
     duplicated: list[str] = field(default_factory=list)
     other: list[str] = field(default_factory=list)
@@ -53,6 +54,8 @@ def account(line_file: Path, cells_dir: Path, up: str, up_db: Path, down_db: Pat
             out.in_buffer.append(part)
         elif part in pending:
             out.in_outbox.append(part)
+        elif g.problems and all(p.startswith("cell ") and p.endswith(" is interrupted") for p in g.problems):
+            out.in_work.append(part)
         elif any("not received" in p for p in g.problems):
             out.lost.append(part)
         else:

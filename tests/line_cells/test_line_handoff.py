@@ -167,6 +167,7 @@ def test_no_part_was_lost_or_duplicated(line: Supervisor) -> None:
     assert result.handed > 100
     assert result.lost == [] and result.duplicated == [] and result.other == []
     assert len(result.in_buffer) + len(result.in_outbox) <= CAPACITY          # what the stop left in the buffer
-    assert result.complete == result.handed - len(result.in_buffer) - len(result.in_outbox)
+    assert len(result.in_work) <= 1                                           # ... and in pack's hands
+    assert result.complete == result.handed - len(result.in_buffer) - len(result.in_outbox) - len(result.in_work)
     parts = rows(_db(line, "pack"), "SELECT json_extract(data, '$.part') FROM parts WHERE status = 'done'")
     assert len(parts) == len({p[0] for p in parts}) == result.complete
