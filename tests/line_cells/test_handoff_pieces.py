@@ -6,6 +6,8 @@ entry. (The broker between them: test_line_handoff.py.)"""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 from cell.clock import SimClock
@@ -94,3 +96,23 @@ def test_a_stored_part_hands_over_the_last_record_finished_into_its_slot(tmp_pat
     up.records.finish(second, verdict="accept", reasons=[], destination="storage:0")   # ... and filled again
     assert up.stored_record(0) == second
     assert up.stored_record(1) is None
+
+
+def _cell(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "cell", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_genealogy_and_sim_speed_mistakes_are_one_line_errors(tmp_path: Path) -> None:
+    line = str(Path(__file__).parent / "stations" / "handoff_cells.toml")
+    for args, expected in (
+            (("parts", "--genealogy", "feed:hand_feed-000001"), "--genealogy PART and --line LINE go together"),
+            (("line", line, "--sim-speed", "3"), "--sim-speed 3: a factor 0.1..100, with --sim"),
+            (("daemon", "trees/qc_station.toml", "--sim", "--sim-speed", "3"), "is a station file")):
+        out = _cell(*args)
+        assert out.returncode != 0 and expected in out.stderr and "Traceback" not in out.stderr
+        assert len(out.stderr.strip().splitlines()) == 1
+    # No database there: each missing one named, exit 1, no traceback.
+    out = _cell("parts", "--genealogy", "feed:hand_feed-000001", "--line", line, "--sim", "--data-dir", str(tmp_path))
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    assert f"no database of station hand_feed at {tmp_path / 'feed' / 'hand_feed-sim.sqlite'}" in out.stderr
+    assert "no database of station hand_pack" in out.stderr
