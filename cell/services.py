@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 if TYPE_CHECKING:
     from cell.alarms import AlarmLog, EventLog
+    from cell.line.handoff import Handoff
     from cell.records import PartRecords
     from cell.station.config import StationConfig
     from cell.station.line import LineInfo
@@ -47,6 +48,7 @@ class Services:
     records: PartRecords | None = None     # the run's part database; None when the run keeps none
     world: World | None = None             # the simulated world under --sim (the real one, never a wrapper)
     line: LineInfo | None = None           # wires and neighbours of a station in a line of several
+    handoff: Handoff | None = None         # a cell's part handoff to/from its neighbour cells (`cell.line.handoff`)
     # What the station runs at the start of every tick whatever the tree does; a service that must keep
     # answering (a zone arbiter) adds itself here. None: no station ticks this tree.
     pollers: list[Poller] | None = None

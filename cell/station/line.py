@@ -46,6 +46,7 @@ from devices.factory import World, WorldContext
 from devices.params import Params, TomlSource
 
 if TYPE_CHECKING:
+    from cell.line.handoff import Handoff
     from cell.records import PartRecords
 
 log = logging.getLogger("cell.line")
@@ -252,6 +253,8 @@ class LineOptions:
     world_factory: Callable[[WorldContext], World] | None = None
     # The part records of one station (`Services.records`), by station key and config.
     records: Callable[[str, StationConfig], PartRecords] | None = None
+    # The part handoff of one station (`Services.handoff`), by station key, config and its records.
+    handoff: Callable[[str, StationConfig, PartRecords | None], Handoff | None] | None = None
     blackboard: dict[str, dict[str, Any]] = field(default_factory=dict)   # initial values per station key
     clock: SimClock | WallClock | None = None    # the daemon's wall clock, also with --sim
 
@@ -290,10 +293,12 @@ class Line:
                                                        "cannot build the devices of several stations)")
         for key, station_config in config.stations.items():
             records = self.options.records(key, station_config) if self.options.records is not None else None
+            handoff = self.options.handoff(key, station_config, records) if self.options.handoff is not None else None
             shared = self.world.station_world(key) if isinstance(self.world, LineWorld) and not config.single \
                 else self.world
             station = Station(station_config, self.registry, StationOptions(
                 sim=self.options.sim, seed=self.options.seed, clock=self.clock, world=shared, records=records,
+                handoff=handoff,
                 line=None if config.single else LineInfo(config, key),
                 blackboard=dict(self.options.blackboard.get(key, {}))))
             station.build()

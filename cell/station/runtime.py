@@ -34,6 +34,7 @@ from devices.base import Device, DeviceFault
 from devices.factory import World
 
 if TYPE_CHECKING:
+    from cell.line.handoff import Handoff
     from cell.records import PartRecords
     from cell.station.line import LineInfo
 
@@ -48,6 +49,7 @@ class StationOptions:
     sim_overrides: dict[str, Any] = field(default_factory=dict)   # extra [sim] parameters (--parts N, ...)
     records: PartRecords | None = None          # the run's part database (`Services.records`)
     line: LineInfo | None = None                # the line this station is one of several in (`Services.line`)
+    handoff: Handoff | None = None              # its cell's part handoff (`Services.handoff`, `cell.line.handoff`)
     substitutions: dict[str, Any] = field(default_factory=dict)   # pattern -> node type or TestNodeConfig
     blackboard: dict[str, Any] = field(default_factory=dict)      # initial values on top of the station's
     # A simulated world shared with other stations (a line, `cell.station.line`): with `sim`, the
@@ -86,7 +88,8 @@ class Station:
     def _services(self, world: World | None) -> Services:
         """The one place a station's `Services` are made: its own logs, what the run hands it, its world."""
         return Services(station=self.config, alarms=self.alarms, events=self.events, telemetry=self.telemetry,
-                        records=self.options.records, world=world, line=self.options.line, pollers=self.pollers)
+                        records=self.options.records, world=world, line=self.options.line,
+                        handoff=self.options.handoff, pollers=self.pollers)
 
     @classmethod
     def open(cls, name_or_path: str | Path, *, registry: NodeRegistry | None = None,
