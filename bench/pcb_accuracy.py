@@ -265,6 +265,7 @@ def run_depth(seed: int, trials: int, timings: dict[str, list[float]]) -> dict[s
     phys: dict[str, list[float]] = {s: [] for s in SURFACES}
     lin: dict[str, list[float]] = {s: [] for s in SURFACES}
     failures: list[dict[str, Any]] = []
+    centres: list[tuple[float, float]] = []
     for actual, paper_est in PAPER_TABLE5:
         row: dict[str, Any] = {"depth_mm": actual, "paper_error_mm": abs(paper_est - actual)}
         for surface in SURFACES:
@@ -285,6 +286,8 @@ def run_depth(seed: int, trials: int, timings: dict[str, list[float]]) -> dict[s
                 truth = board.camera_depth_mm(pose)
                 pe.append(abs(reading.depth_mm - truth))
                 le.append(abs(reading.depth_linear_mm - truth))
+                _centre_errors(reading.spots_px, [sp.pixel for sp in board.sim_spots(pose) if sp is not None],
+                               centres)
             phys[surface] += pe
             lin[surface] += le
             row[surface] = {"physical": _stats(pe), "linear": _stats(le)}
@@ -303,6 +306,7 @@ def run_depth(seed: int, trials: int, timings: dict[str, list[float]]) -> dict[s
             "physical_by_surface": {s: _stats(phys[s]) for s in SURFACES},
             "linear_by_surface": {s: _stats(lin[s]) for s in SURFACES},
             "physical_worst_depth_max_mm": round(max(per_depth_max), 4),
+            "spot_centres_without_background": _centre_stats(centres),
             "paper": {"mean": round(statistics.mean(paper_errors), 3), "max": max(paper_errors)},
         },
         "failures": failures,
@@ -329,6 +333,7 @@ def run_depth_independent(seed: int, trials: int, timings: dict[str, list[float]
     by_surface: dict[str, list[float]] = {}
     centre_err: list[float] = []
     centre_bias: list[tuple[float, float]] = []
+    centres_without: list[tuple[float, float]] = []
     failures: list[dict[str, Any]] = []
     per_depth = []
     names = [m[0] for m in board_art.MATERIALS]
@@ -352,6 +357,8 @@ def run_depth_independent(seed: int, trials: int, timings: dict[str, list[float]
                     timings["independent_laser_depth_ms"].append((time.perf_counter() - t) * 1e3)
                 e = abs(reading.depth_mm - view.depth_mm)
                 err[key].append(e)
+                if key == "no_background":
+                    _centre_errors(reading.spots_px, [tr.pixel for tr in truth], centres_without)
                 if key == "background":
                     row.append(e)
                     for spot in reading.spots_px:
@@ -376,9 +383,24 @@ def run_depth_independent(seed: int, trials: int, timings: dict[str, list[float]
             "physical_worst_depth_max_mm": max((r["background"]["max"] or 0.0) for r in per_depth),
             "spot_centre_error_px": _stats(centre_err),
             "spot_centre_bias_px": [round(float(bias[0]), 4), round(float(bias[1]), 4)],
+            "spot_centres_without_background": _centre_stats(centres_without),
         },
         "failures": failures,
     }
+
+
+def _centre_errors(found: Any, truth: list[Any], out: list[tuple[float, float]]) -> None:
+    """Append each found spot centre minus the nearest beam's true image point (px)."""
+    for spot in found:
+        near = min(truth, key=lambda t: math.hypot(spot[0] - t[0], spot[1] - t[1]))
+        out.append((float(spot[0] - near[0]), float(spot[1] - near[1])))
+
+
+def _centre_stats(offsets: list[tuple[float, float]]) -> dict[str, Any]:
+    """Centre error (distance) statistics and the mean offset per axis: the estimator's bias."""
+    mean = np.mean(offsets, axis=0) if offsets else np.zeros(2)
+    return {"spot_centre_error_px": _stats([math.hypot(dx, dy) for dx, dy in offsets]),
+            "spot_centre_bias_px": [round(float(mean[0]), 4), round(float(mean[1]), 4)]}
 
 
 def _view_with_spot_on(rig: laser_image.LaserRig, board: board_art.BoardArt, surface: str, depth: float,
@@ -486,6 +508,10 @@ def main(argv: list[str] | None = None) -> int:
         <= TARGETS["depth_err_mm_mean"],
         "independent: depth_err_mm_max <= 0.5": (ind["physical_with_background"]["max"] or math.inf)
         <= TARGETS["depth_err_mm_max"],
+        "independent, no laser-off frame: depth_err_mm_mean <= 0.2":
+        (ind["physical_without_background"]["mean"] or math.inf) <= TARGETS["depth_err_mm_mean"],
+        "independent, no laser-off frame: depth_err_mm_max <= 0.5":
+        (ind["physical_without_background"]["max"] or math.inf) <= TARGETS["depth_err_mm_max"],
         "independent: laser_depth_ms <= 5": (speed["independent_laser_depth_ms_median"] or math.inf)
         <= TARGETS["laser_depth_ms"],
         "ibvs_iteration_ms <= 15": (speed["ibvs_iteration_ms_median"] or math.inf) <= TARGETS["ibvs_iteration_ms"],

@@ -73,6 +73,12 @@ class SpotFinderSettings:
     # On a laser-off difference image only the lasers' light is left: lower levels, no saturation.
     difference_red_min: int = 25
     difference_white_min: int = 60
+    # The centroid weighs the red light above `share` x the spot's peak (above its surroundings).
+    # Without a laser-off frame the wings carry the surface's own red and its reflectance (a spot
+    # astride silkscreen and mask looks brighter on the silkscreen), so only the core counts; on a
+    # difference the wings are the lasers' light alone and keep speckle averaging out.
+    core_share: float = 0.7
+    difference_core_share: float = 0.1
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,7 +145,8 @@ def find_spots(image: np.ndarray, settings: SpotFinderSettings | None = None, *,
         if (x0 + bx < s.border_px or y0 + by < s.border_px or x0 + bx + bw > w - s.border_px
                 or y0 + by + bh > h - s.border_px):
             continue
-        spot = _centroid(view, red, bx, by, bw, bh, s)
+        spot = _centroid(view, red, bx, by, bw, bh, s, s.difference_core_share if background is not None
+                         else s.core_share)
         if spot is None or spot.peak < saturation_min:
             continue
         spots.append(Spot(spot.x + x0, spot.y + y0, spot.area_px, spot.peak, spot.strength))
@@ -172,20 +179,26 @@ def _merge_boxes(boxes: list[tuple[int, int, int, int]], gap: int) -> list[tuple
 
 
 def _centroid(image: np.ndarray, red: np.ndarray, bx: int, by: int, bw: int, bh: int,
-              s: SpotFinderSettings) -> Spot | None:
+              s: SpotFinderSettings, core_share: float) -> Spot | None:
     """Centre of the red light a spot adds, over the convex hull of its red pixels.
 
     The hull fills a white core inside its red rim and closes a broken fringe. The weight is the
     red level above the median of a ring just outside the hull (the surface the spot lies on, so a
-    bright pad or silkscreen next to the spot does not pull its centre), less a tenth of the spot's
-    peak: that drops the speckled wings and the sub-surface halo, where noise and the surface's
-    texture outweigh the laser's light. A saturated core weighs as a flat top, symmetric about the
-    beam's axis. Measured on both image models over 200-400 mm against where each beam's axis
-    meets the board (bench/pcb_accuracy.py, ``spot_centre_error_px``; 80 spots each), this cut the
-    mean centre error on a laser-off difference from 0.100 to 0.086 px (own model) and from 0.100
-    to 0.084 px (independent), and without a difference from 0.236 to 0.179 px and 0.151 to 0.132
-    px, against the earlier weight of R + (G + B) / 2 above the ring; the mean bias stays below
-    0.05 px on either axis.
+    bright pad or silkscreen next to the spot does not pull its centre), less `core_share` of the
+    spot's peak; a saturated core weighs as a flat top, symmetric about the beam's axis.
+
+    On a laser-off difference the share is a tenth: that drops the speckled wings and the
+    sub-surface halo, where noise outweighs the laser's light, and keeps the rest. Without one the
+    wings also carry the surface's own red, and the laser's light there is scaled by each
+    surface's reflectance (a spot astride silkscreen, 0.85 at 650 nm, and solder mask, 0.3, is
+    brighter on the silkscreen), which no single background level removes; the core, where the
+    beam's light is many times the surface's, is far less moved by either. Measured on both image
+    models over 200-400 mm against where each beam's axis meets the board (bench/pcb_accuracy.py,
+    ``spot_centres_without_background``; 88 spots each), a share of 0.7 instead of 0.1 took the mean
+    centre error on the second model from 0.32 to 0.23 px (silkscreen 1.26 to 0.57 px) and its
+    worst from 2.3 to 1.0 px; on the own model the mean went from 0.07 to 0.09 px (its worst spot,
+    astride mask and silkscreen, 2.2 to 1.9 px). A higher share leaves too few pixels against
+    speckle (0.95: 0.31 px mean on the second model).
     """
     pad = 4
     h, w = image.shape[:2]
@@ -199,13 +212,13 @@ def _centroid(image: np.ndarray, red: np.ndarray, bx: int, by: int, bw: int, bh:
     area = int(cv2.countNonZero(blob))
     if area < s.min_area_px or area > s.max_area_px:
         return None
-    win = image[ya:yb, xa:xb].astype(np.float32)
-    bright = win[:, :, 2]
+    win = image[ya:yb, xa:xb]
+    bright = win[:, :, 2].astype(np.float32)
     support = cv2.dilate(blob, np.ones((3, 3), np.uint8)) > 0
     ring = ~(cv2.dilate(blob, np.ones((5, 5), np.uint8)) > 0)
     bg = float(np.median(bright[ring])) if ring.any() else float(bright.min())
     above = np.maximum(bright - bg, 0.0)
-    above = np.maximum(above - 0.1 * float(above[support].max()), 0.0)
+    above = np.maximum(above - core_share * float(above[support].max()), 0.0)
     weight = np.where(support, above, 0.0)
     total = float(weight.sum())
     if total <= 0:

@@ -61,3 +61,42 @@ def test_without_lasers_there_is_no_spot(rig_and_calibration: Rig) -> None:
     with pytest.raises(laser.LaserDepthError) as info:
         laser.measure_depth(off, cal)
     assert info.value.code == "no_spot"
+
+
+def _silkscreen_views(rig: laser_image.LaserRig, board: board_art.BoardArt, rng: np.random.Generator,
+                      count: int) -> list[laser_image.BoardView]:
+    """Views whose first spot's axis meets silkscreen: thin lines and text, so the spot lies astride
+    silkscreen (reflectance 0.85) and solder mask (0.28)."""
+    silk = board_art.MATERIALS.index(next(m for m in board_art.MATERIALS if m[0] == "silkscreen"))
+    views: list[laser_image.BoardView] = []
+    while len(views) < count:
+        depth = float(rng.uniform(200.0, 400.0))
+        view = laser_image.BoardView((float(rng.uniform(60, 180)), float(rng.uniform(50, 130))), depth,
+                                     float(rng.uniform(-math.pi, math.pi)))
+        spot = laser_image.spot_truth(rig, view)[0]
+        if spot is not None and board.material_at(*spot.board_mm) == silk:
+            views.append(view)
+    return views
+
+
+def test_without_a_lasers_off_frame_the_centre_trusts_the_spots_core(rig_and_calibration: Rig) -> None:
+    """No background frame: the surface's own red and its reflectance step pull a centroid over the
+    whole spot toward the silkscreen; weighing only the core (`core_share`) holds the centre and
+    the depth (issue 19: 0.2 mm mean, 0.5 mm worst; margins of 50 % and 100 %)."""
+    rig, cal, _ = rig_and_calibration
+    rng = np.random.default_rng(8)
+    board = board_art.draw_board(240.0, 180.0, np.random.default_rng(5))
+    wide = laser.SpotFinderSettings(core_share=0.1)
+    errors, centre, centre_wide = [], [], []
+    for view in _silkscreen_views(rig, board, rng, 8):
+        on = laser_image.render(rig, board, view, rng)
+        truth = laser_image.spot_truth(rig, view)[0]
+        assert truth is not None
+        reading = laser.measure_depth(on, cal)
+        errors.append(abs(reading.depth_mm - view.depth_mm))
+        for errs, settings in ((centre, None), (centre_wide, wide)):
+            spots = laser.find_spots(on, settings)
+            errs.append(min(math.hypot(s.x - truth.pixel[0], s.y - truth.pixel[1]) for s in spots))
+    assert float(np.mean(centre)) < float(np.mean(centre_wide))
+    assert float(np.mean(errors)) < 0.3
+    assert max(errors) < 1.0
