@@ -15,6 +15,7 @@ files is installed when that station rests, whatever the others do.
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,6 +77,7 @@ class LineController:
                                         abort_timeout_s=settings.abort_timeout_s)
             self.stations.append(StationUnderLifecycle(key, station, controller, persistence, shutdown))
         self.shutdown = LineShutdown(self.stations)
+        self._answers: list[tuple[Future[Any], Any, BaseException | None]] = []
         self._state: PackMLState | None = S.Stopped
         for one in self.stations:
             one.controller.guard_tick_listeners()
@@ -167,7 +169,8 @@ class LineController:
                 "stations": answers}
 
     def apply(self, request: Request) -> None:
-        """A request the control API posted (on the tick thread, as a station's controller applies its own)."""
+        """A request the control API posted (on the tick thread, as a station's controller applies its own).
+        Its answer waits for `answer_requests`, which the daemon calls once the snapshot showing it is out."""
         try:
             station = request.args.get("station")
             if station is not None and not isinstance(station, str):
@@ -192,10 +195,18 @@ class LineController:
                 raise BadRequest(f"a line does not take {request.kind!r} requests")
         except Exception as exc:
             if request.reply is not None:
-                request.reply.set_exception(exc)
+                self._answers.append((request.reply, None, exc))
             return
         if request.reply is not None:
-            request.reply.set_result(result)
+            self._answers.append((request.reply, result, None))
+
+    def answer_requests(self) -> None:
+        answers, self._answers = self._answers, []
+        for reply, result, error in answers:
+            if error is not None:
+                reply.set_exception(error)
+            else:
+                reply.set_result(result)
 
     def acknowledge_id(self, alarm_id: Any, origin: str, station: str | None = None) -> dict[str, Any]:
         """Acknowledge alarm `alarm_id` of any station (ids are per station: every match), or all (None);

@@ -8,7 +8,11 @@ when one cannot take it), SIGTERM/SIGINT start every station's Stop-then-exit se
 daemon exits once every station would have. A command that names a station (``{"command": "hold",
 "station": "ur5"}``, ``cell ctl hold --station ur5``) goes to that station alone and the others run
 on. ``/api/status`` gives the line's state and figures and each station's own under ``stations``
-(`cell.daemon.line_status`); the operator page shows them all.
+(`cell.daemon.line_status`); the operator page shows them all. The control API, its process and its
+supervision, and the status as one versioned snapshot of a tick boundary are the station daemon's
+(`cell.daemon.served`): the line's snapshot is taken once every station has ticked, and a command is
+answered after it. The ``api_down`` alarm is the line's first station's (its PackML unit's, as for
+``--opcua``).
 
 Hot reload as for one station (`cell.daemon.reload`): each station has its own watcher, and a valid new
 version of its files is installed when *that* station rests (Stopped, Idle, Held, Aborted) while the
@@ -25,13 +29,14 @@ import logging
 import os
 import signal
 import time
+from functools import partial
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
-from cell.daemon.http_api import ControlAPI
-from cell.daemon.line_status import line_events, line_figures, station_entry
+from cell.daemon.line_status import LineSnapshot, station_part
 from cell.daemon.requests import BadRequest, RequestQueue
+from cell.daemon.served import ServedDaemon
 from cell.daemon.settings import DaemonSettings
 from cell.daemon.tick_loop import FixedRateLoop
 from cell.daemon.token import ENGINEER_TOKEN_FILE, default_token_path, load_or_create_token
@@ -47,10 +52,11 @@ log = logging.getLogger("cell.daemon")
 RELOAD_WAIT_S = 10.0
 
 
-class LineDaemon:
+class LineDaemon(ServedDaemon):
     """A line under the daemon; `run()` returns the exit code. The control API's backend."""
 
     def __init__(self, options: DaemonOptions, path: Path) -> None:
+        super().__init__()
         self.options = options
         self.path = path
         self.sim = options.sim
@@ -74,6 +80,7 @@ class LineDaemon:
         self.wall_origin = time.time()
         self._last_tick = time.monotonic()
         self._line_digest = ""
+        self.snapshot: LineSnapshot | None = None
 
     def run(self) -> int:
         from cell.clock import WallClock
@@ -97,7 +104,7 @@ class LineDaemon:
         self.token_hint = (f"the operator token is in {token_path}, the engineer token in {engineer_path}, on "
                            "the daemon's computer")
         self._line_digest = self._digest()
-        api = ControlAPI(self, token, self.settings.host, self.settings.port, engineer_token=engineer_token)
+        api = self._open_api(token, self.settings.host, self.settings.port, engineer_token)
         remove_runtime_file: Any = None
         session = RunSession(RunSettings(
             sim=opts.sim, seed=opts.seed, report_recovered=False, recording=RecordingRequest.from_args(opts.recording),
@@ -116,6 +123,7 @@ class LineDaemon:
                                              wall_origin=self.wall_origin)
             self.output = config.output if config.output in line.stations else list(line.stations)[-1]
             self._watch(session.records)
+            self._watch_status(self.controller)
             self.plant = self._plant(token_path, session.records)
             if self.plant is not None:
                 self.plant.start()
@@ -154,12 +162,21 @@ class LineDaemon:
     def _tick(self) -> None:
         line, controller, loop = self.line, self.controller, self.loop
         assert line is not None and controller is not None and loop is not None
-        for request in self.requests.drain():
-            controller.apply(request)
-        if line.world is not None:
-            line.world.step(line.clock.now())   # once per tick, before any station (cell.station.line)
-        line.ticks += 1
-        controller.tick()
+        try:
+            for request in self.requests.drain():
+                controller.apply(request)
+            if line.world is not None:
+                line.world.step(line.clock.now())   # once per tick, before any station (cell.station.line)
+            line.ticks += 1
+            controller.tick()
+            first = controller.stations[0].station
+            self._watch_api(first.alarms, first.events, "the line runs on")
+            if self.snapshot is not None:
+                self.snapshot.publish()
+        finally:
+            # Answered once the line's snapshot of this tick is out, as for one station: a client that
+            # reads the status after the answer to its command sees what the command did.
+            controller.answer_requests()
         self._last_tick = time.monotonic()
         if self.plant is not None:
             self.plant.after_tick()
@@ -269,35 +286,30 @@ class LineDaemon:
         if self.controller is not None:
             self.controller.shutdown.request(signal.Signals(signum).name)   # only noted: the tick acts on it
 
-    # -- the Backend the HTTP API serves (HTTP threads) ---------------------------------------------
-    def status(self) -> dict[str, Any]:
-        controller, line = self.controller, self.line
-        if controller is None or line is None or not self.counters:
-            return {"state": None, "starting": True}
-        stations = {one.key: station_entry(one, self.counters.get(one.key)) for one in controller.stations}
-        events = line_events(stations)
-        for entry in stations.values():
-            entry.pop("events", None)    # merged into the line's, in time order
-        state = controller.state()
-        return {"line": line.config.name, "station": line.config.name, "sim": self.sim, "pid": os.getpid(),
-                "url": self.url, "started_wall": self.started_wall, "wall_origin": self.wall_origin,
-                "state": controller.state_name(), "state_number": state.value if state is not None else None,
-                "allowed": controller.allowed_commands(),
-                "stations": stations, "alarms": [a for entry in stations.values() for a in entry["alarms"]],
-                "shelved": [a for entry in stations.values() for a in entry["shelved"]],
-                **line_figures(stations, self.output),
-                "events": events,
-                # Each station's running tree and active node, reload status and causes, also at the top:
-                # the live stream pushes at once when one of its watched keys changes (status_stream.WATCHED).
-                "tree": {k: {"running": e["tree"].get("running"), "active": e["tree"].get("active")}
-                         for k, e in stations.items()},
-                "reload": {k: e["reload"] for k, e in stations.items()},
-                "causes": [f"{k}: {cause}" for k, e in stations.items() for cause in e.get("causes") or []],
+    # -- the status: one snapshot of one line tick boundary ---------------------------------------------
+    def _watch_status(self, controller: LineController) -> None:
+        """Each station's alarms, counters, OEE and reload status with its controller's snapshot, and
+        the line's snapshot over them (`cell.daemon.line_status.LineSnapshot`)."""
+        for one in controller.stations:
+            one.controller.add_snapshot_part(partial(station_part, one, self.counters.get(one.key),
+                                                     self.wall_origin))
+        self.snapshot = snapshot = LineSnapshot(controller.stations, self.output)
+        self._serve_status(snapshot.get, self._status_of)
+
+    def _status_of(self, snapshot: dict[str, Any]) -> dict[str, Any]:
+        """The status of one line snapshot, with what is the daemon's own rather than the tick's."""
+        assert self.line is not None
+        return {"line": self.line.config.name, "station": self.line.config.name, "sim": self.sim,
+                "pid": os.getpid(), "url": self.url, "started_wall": self.started_wall,
+                "wall_origin": self.wall_origin,
+                **snapshot,
                 "line_file": {"path": str(self.path.resolve()), "restart_needed": self._line_restart_needed()},
                 "ticks": self.loop.stats.summary() if self.loop is not None else None,
                 "tick_age_s": round(time.monotonic() - self._last_tick, 3),
-                "plant": self.plant.status() if self.plant is not None else None}
+                "plant": self.plant.status() if self.plant is not None else None,
+                "control_api": self.api_status()}
 
+    # -- the Backend the HTTP API serves (HTTP threads; status and status_body: ServedDaemon) ------------
     def alarms(self) -> dict[str, Any]:
         return {"active": self._alarms(active_only=True), "history": self._alarms(active_only=False)}
 

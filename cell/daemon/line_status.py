@@ -20,31 +20,25 @@ ideal cycle, quality = the rolled yield).
 
 from __future__ import annotations
 
+import threading
 from typing import TYPE_CHECKING, Any
 
 from cell.daemon.controller import RESTING_STATES
+from cell.daemon.station_parts import station_parts
+from cell.lifecycle import Command
 from cell.lifecycle import PackMLState as S
 from cell.line.oee import UnitTimes, line_oee
 
 if TYPE_CHECKING:
-    from cell.alarms import Alarm
-    from cell.daemon.controller import StationController
     from cell.daemon.counters import PartCounters
     from cell.daemon.line_controller import StationUnderLifecycle
 
 EVENTS_SHOWN = 30
 # In the order the reload docs name them (cell.daemon.reload).
 RESTING = ", ".join(s.name for s in (S.Stopped, S.Idle, S.Held, S.Aborted) if s in RESTING_STATES)
-
-
-def alarm_entry(controller: StationController, alarm: Alarm, key: str) -> dict[str, Any]:
-    """One alarm as the station daemon shows it (cause present, consequences), naming its station."""
-    entry: dict[str, Any] = {**alarm.to_json(), "station": key, "text": f"{key}: {alarm}",
-                             "cause_present": controller.cause_present(alarm)}
-    if alarm.caused_by is None:
-        entry["consequences"] = [{**c.to_json(), "text": str(c)}
-                                 for c in controller.station.alarms.consequences(alarm.id)]
-    return entry
+# Left out of a station's entry: the line page draws no tree, the world is one for the whole line (it
+# would be here once per station), and the station's version is the line snapshot's business.
+_NOT_IN_ENTRY = frozenset({"tree", "world", "debugger", "version"})
 
 
 def reload_entry(one: StationUnderLifecycle) -> dict[str, Any] | None:
@@ -60,29 +54,76 @@ def reload_entry(one: StationUnderLifecycle) -> dict[str, Any] | None:
     return status
 
 
-def station_entry(one: StationUnderLifecycle, counters: PartCounters | None) -> dict[str, Any]:
-    controller = one.controller
-    snapshot = controller.snapshot()
-    # The live tree and the world's ground truth stay out: the line page draws no tree, and the world
-    # is one for the whole line (it would be here once per station).
+def station_part(one: StationUnderLifecycle, counters: PartCounters | None, wall_origin: float
+                 ) -> dict[str, Any]:
+    """What the line daemon adds to one station's snapshot (on the tick thread, with the rest of it):
+    the parts a station daemon adds, every alarm naming the station, and its reload status."""
+    return {**station_parts(one.controller, counters, wall_origin, key=one.key),
+            "key": one.key, "station": one.station.config.name, "reload": reload_entry(one)}
+
+
+def station_entry(snapshot: dict[str, Any]) -> dict[str, Any]:
+    """One station's entry under ``stations``, from its controller's snapshot."""
     tree = {k: v for k, v in (snapshot.get("tree") or {}).items() if k != "live"}
-    alarms_of = controller.station.alarms
-    first_out = alarms_of.first_out()
-    parts = counters.read() if counters is not None else {}
-    figures = controller.production_figures(counters.finished() if counters is not None else []) or {}
+    return {**{k: v for k, v in snapshot.items() if k not in _NOT_IN_ENTRY}, "tree": tree}
+
+
+def line_view(stations: dict[str, dict[str, Any]], output: str) -> dict[str, Any]:
+    """The line's part of its status from its stations' entries (their ``events`` merged into the line's)."""
+    events = line_events(stations)
+    stations = {key: {k: v for k, v in entry.items() if k != "events"} for key, entry in stations.items()}
+    states = {entry.get("state") for entry in stations.values()}
+    only = states.pop() if len(states) == 1 else None
+    common = S[only] if isinstance(only, str) else None
+    allowed = set.intersection(*(set(e.get("allowed") or []) for e in stations.values())) if stations else set()
     return {
-        **{k: v for k, v in snapshot.items() if k not in ("tree", "world", "debugger")},
-        "tree": tree,
-        "key": one.key,
-        "station": controller.station.config.name,
-        "alarms": [alarm_entry(controller, a, one.key) for a in alarms_of.annunciated()],
-        "first_out": alarm_entry(controller, first_out, one.key) if first_out is not None else None,
-        "shelved": [alarm_entry(controller, a, one.key) for a in alarms_of.active()
-                    if a.shelved is not None and a.caused_by is None],
-        **figures,
-        **parts,
-        "reload": reload_entry(one),
+        "state": common.name if common is not None else
+        ", ".join(f"{key} {entry.get('state')}" for key, entry in stations.items()),
+        "state_number": common.value if common is not None else None,
+        "allowed": [c.name for c in Command if c.name in allowed],
+        "stations": stations,
+        "alarms": [a for entry in stations.values() for a in entry.get("alarms") or []],
+        "shelved": [a for entry in stations.values() for a in entry.get("shelved") or []],
+        **line_figures(stations, output),
+        "events": events,
+        # Each station's running tree and active node, reload status and causes, also at the top:
+        # the live stream pushes at once when one of its watched keys changes (status_body.WATCHED).
+        "tree": {k: {"running": e["tree"].get("running"), "active": e["tree"].get("active")}
+                 for k, e in stations.items()},
+        "reload": {k: e.get("reload") for k, e in stations.items()},
+        "causes": [f"{k}: {cause}" for k, e in stations.items() for cause in e.get("causes") or []],
     }
+
+
+class LineSnapshot:
+    """The line's snapshot: taken on the tick thread once every station has ticked, from each station's
+    own (`StationController.snapshot`), so one status read is one line tick boundary. A new version
+    whenever a station's snapshot has one; other threads read it with `get()`."""
+
+    def __init__(self, stations: list[StationUnderLifecycle], output: str) -> None:
+        self.stations = stations
+        self.output = output
+        self._lock = threading.Lock()
+        self._of: tuple[Any, ...] | None = None
+        self._version = 0
+        self._snapshot: dict[str, Any] = {}
+        self.publish()
+
+    def publish(self) -> None:
+        snapshots = {one.key: one.controller.snapshot() for one in self.stations}
+        versions = tuple(s.get("version") for s in snapshots.values())
+        if versions == self._of:
+            return
+        self._of = versions
+        self._version += 1
+        snapshot = {**line_view({key: station_entry(s) for key, s in snapshots.items()}, self.output),
+                    "version": self._version}
+        with self._lock:
+            self._snapshot = snapshot
+
+    def get(self) -> dict[str, Any]:
+        with self._lock:
+            return dict(self._snapshot)
 
 
 def unit_times(entry: dict[str, Any]) -> UnitTimes:

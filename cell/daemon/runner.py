@@ -27,16 +27,16 @@ from cell.daemon.alarm_policy import read_alarm_policy
 from cell.daemon.controller import StationController
 from cell.daemon.counters import PartCounters
 from cell.daemon.http_api import is_loopback
-from cell.daemon.http_process import HttpProcess
 from cell.daemon.last_frames import LastFrames
 from cell.daemon.oee import ProductionFigures, read_production_plan
 from cell.daemon.recovery import StatePersistence, interrupt_at_exit, parts_in_hand, report_interrupted
 from cell.daemon.reload import ReloadWatcher
 from cell.daemon.requests import BadRequest
+from cell.daemon.served import ServedDaemon
 from cell.daemon.settings import DaemonSettings, read_daemon_settings
 from cell.daemon.shutdown import ShutdownSequence
 from cell.daemon.signal_names import read_signal_names
-from cell.daemon.status_body import StatusBodies, StatusBody
+from cell.daemon.station_parts import alarm_json, station_parts
 from cell.daemon.systemd import SystemdNotifier
 from cell.daemon.tick_loop import FixedRateLoop
 from cell.daemon.token import ENGINEER_TOKEN_FILE, default_token_path, load_or_create_token
@@ -69,10 +69,11 @@ class DaemonOptions:
     cell: str | None = None      # --cell: one cell of a line file's [cells] (cell.line.cells)
 
 
-class Daemon:
+class Daemon(ServedDaemon):
     """One station under the daemon; `run()` returns the exit code."""
 
     def __init__(self, options: DaemonOptions) -> None:
+        super().__init__()
         self.options = options
         self.sim = options.sim
         self.token_hint = ""
@@ -94,9 +95,6 @@ class Daemon:
         self.wall_origin = time.time()
         self.signal_names: dict[str, dict[str, str]] = {}
         self.frames: LastFrames | None = None
-        self.bodies: StatusBodies | None = None
-        self.api: HttpProcess | None = None
-        self._api_alarm: Any = None
 
     # -- running --------------------------------------------------------------------------------------
     def run(self) -> int:
@@ -133,7 +131,7 @@ class Daemon:
         engineer_token, _ = load_or_create_token(engineer_path)
         self.token_hint = (f"the operator token is in {token_path}, the engineer token in {engineer_path}, on "
                            "the daemon's computer")
-        self.api = api = HttpProcess(self, token, settings.host, settings.port, engineer_token=engineer_token)
+        api = self._open_api(token, settings.host, settings.port, engineer_token)
         cleanup: list[tuple[str, Any]] = [("the control API", api.close)]
         try:
             clock = WallClock(1.0 / config.tick_hz)
@@ -229,7 +227,7 @@ class Daemon:
                 self.plant.after_tick()
             except Exception as exc:
                 controller._report_unexpected("the plant interfaces", exc)
-        self._watch_api(controller)
+        self._watch_api(controller.station.alarms, controller.station.events, "the station runs on")
         now = time.monotonic()
         self._last_tick = now
         self.notifier.watchdog(now)
@@ -239,25 +237,6 @@ class Daemon:
         if code is not None:
             self.exit_code = code
             loop.stop()
-
-    def _watch_api(self, controller: StationController) -> None:
-        """An info alarm while the control API's process is down (its supervisor restarts it), cleared
-        when it is back: the station runs on, and the operator page cannot say so itself."""
-        api = self.api
-        if api is None:
-            return
-        alarms = controller.station.alarms
-        if not api.up and self._api_alarm is None:
-            self._api_alarm = alarms.raise_alarm(
-                "control_api", f"the control API's process exited (code {api.last_exit}): restarting it; the "
-                "station runs on", code="api_down", alarm_class="info", detected_by="supervisor")
-        elif api.up and self._api_alarm is not None:
-            alarms.deactivate(self._api_alarm)
-            self._api_alarm = None
-            controller.station.events.log("daemon", f"the control API is back (restart {api.restarts})", "device")
-
-    def api_status(self) -> dict[str, Any] | None:
-        return self.api.status() if self.api is not None else None
 
     def _autostart_step(self, controller: StationController) -> None:
         state = controller.lifecycle.state
@@ -356,28 +335,13 @@ class Daemon:
         """Publish the alarm lists, counters, OEE and camera overlays with the controller's snapshot, so
         that one status read is one instant: never an alarm from a tick whose state change is not in it."""
         self.controller = controller
-        self.bodies = StatusBodies(controller.snapshot, self._status_of)
+        self._serve_status(controller.snapshot, self._status_of)
         controller.add_snapshot_part(self._tick_parts)
 
     def _tick_parts(self) -> dict[str, Any]:
         """The parts of the status the tick changes besides the controller's own (on the tick thread)."""
-        controller = self.controller
-        assert controller is not None
-        log_ = controller.station.alarms
-        first_out = log_.first_out()
-        parts = self.counters.read() if self.counters is not None else {}
-        figures = controller.production_figures(self.counters.finished() if self.counters is not None else [])
-        return {
-            "alarms": [self._alarm_json(a) for a in log_.annunciated()],
-            "shelved": [self._alarm_json(a) for a in log_.active() if a.shelved is not None and a.caused_by is None],
-            # PackML StopReason (TR88.00.02 PackTags Admin.StopReason): the first-out alarm of the stop.
-            "first_out": self._alarm_json(first_out) if first_out is not None else None,
-            "alarm_counts": log_.counts(self.wall_origin),
-            "alarm_history": [_history_entry(a) for a in log_.all()[-20:]],
-            "cameras": self.frames.summary() if self.frames is not None else {},
-            **(figures or {}),
-            **parts,
-        }
+        assert self.controller is not None
+        return station_parts(self.controller, self.counters, self.wall_origin, frames=self.frames)
 
     def _status_of(self, snapshot: dict[str, Any]) -> dict[str, Any]:
         """The status of one snapshot, with what is the daemon's own rather than the tick's."""
@@ -398,19 +362,7 @@ class Daemon:
             "control_api": self.api_status(),
         }
 
-    # -- the Backend the HTTP API serves (HTTP threads) -------------------------------------------------------
-    def status(self) -> dict[str, Any]:
-        controller = self.controller
-        if controller is None:
-            return {"state": None, "starting": True}
-        return self._status_of(controller.snapshot())
-
-    def status_body(self) -> StatusBody:
-        """The status encoded once per snapshot version (`cell.daemon.status_body`)."""
-        if self.bodies is None:
-            return StatusBody.of("starting", {"state": None, "starting": True})
-        return self.bodies.get()
-
+    # -- the Backend the HTTP API serves (HTTP threads; status and status_body: ServedDaemon) ---------------
     def alarms(self) -> dict[str, Any]:
         controller = self.controller
         if controller is None:
@@ -423,13 +375,7 @@ class Daemon:
 
     def _alarm_json(self, alarm: Any) -> dict[str, Any]:
         assert self.controller is not None
-        entry = alarm.to_json()
-        entry["cause_present"] = self.controller.cause_present(alarm)
-        entry["text"] = str(alarm)
-        if alarm.caused_by is None:
-            entry["consequences"] = [{**c.to_json(), "text": str(c)}
-                                     for c in self.controller.station.alarms.consequences(alarm.id)]
-        return dict(entry)
+        return alarm_json(self.controller, alarm)
 
     def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]:
         assert self.controller is not None
@@ -452,12 +398,4 @@ class Daemon:
         assert self.watcher is not None
         self._only_this_station(station)
         return self.watcher.request_check(timeout_s=RELOAD_WAIT_S)
-
-
-def _history_entry(alarm: Any) -> dict[str, Any]:
-    """One line of the alarm history: raised, acknowledged, cleared (station times), grouped by cause."""
-    return {"id": alarm.id, "source": alarm.source, "code": alarm.code, "alarm_class": alarm.alarm_class,
-            "reason": alarm.reason, "time": alarm.time, "acknowledged_time": alarm.acknowledged_time,
-            "cleared_time": alarm.cleared_time, "caused_by": alarm.caused_by, "first_out": alarm.first_out,
-            "shelved": alarm.shelved}
 

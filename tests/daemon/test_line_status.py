@@ -4,11 +4,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
 
-from cell.daemon.line_status import line_events, line_figures
+from cell.daemon.line_status import LineSnapshot, line_events, line_figures
 from cell.errors import ConfigError
 from cell.station.line import load_line_config
 
@@ -51,3 +52,33 @@ def test_line_output_names_a_station_of_the_line(tmp_path: Path) -> None:
     assert str(caught.value).startswith(f"{line}:3: error: line.output: no station 'press' in [line.stations]")
     line.write_text(line.read_text().replace('"press"', '"feed"'))
     assert load_line_config(line).output == "feed"
+
+
+class _Controller:
+    """A station controller's snapshot side: what `LineSnapshot` reads of it."""
+
+    def __init__(self, state: str) -> None:
+        self.view: dict[str, Any] = {"version": 1, "state": state, "allowed": ["Reset", "Abort"], "tree": {},
+                                     "alarms": [], "events": [], "causes": []}
+
+    def snapshot(self) -> dict[str, Any]:
+        return dict(self.view)
+
+
+def test_the_line_snapshot_is_versioned_by_its_stations_snapshots_and_reads_only_them() -> None:
+    a, b = _Controller("Stopped"), _Controller("Stopped")
+    stations: Any = [SimpleNamespace(key="a", controller=a), SimpleNamespace(key="b", controller=b)]
+    snapshot = LineSnapshot(stations, "b")
+    first = snapshot.get()
+    assert first["state"] == "Stopped" and first["allowed"] == ["Reset", "Abort"] and first["version"] == 1
+    # A station's state moved on its thread but its snapshot has no new version yet: the line's has none.
+    a.view["state"] = "Resetting"
+    snapshot.publish()
+    assert snapshot.get() == first
+    a.view.update(version=2, alarms=[{"code": "x", "station": "a"}])
+    snapshot.publish()
+    second = snapshot.get()
+    assert second["version"] == 2 and second["state"] == "a Resetting, b Stopped" and second["state_number"] is None
+    assert second["alarms"] == [{"code": "x", "station": "a"}] and "version" not in second["stations"]["a"]
+    snapshot.publish()
+    assert snapshot.get()["version"] == 2   # nothing new: the same version (the body is encoded once)
