@@ -44,6 +44,7 @@ from cell.daemon.coming_to_rest import RestGate
 from cell.daemon.consequences import built_on, depth, root_of
 from cell.daemon.debugger import FORCEABLE, TreeDebugger
 from cell.daemon.health import DeviceHealth, HealthChange
+from cell.daemon.logs import station_log
 from cell.daemon.oee import NOT_STARTED, ProductionFigures
 from cell.daemon.reconnect import LINK_CODES, Reconnector
 from cell.daemon.requests import BadRequest, NotFound, Request, RequestQueue
@@ -69,7 +70,6 @@ if TYPE_CHECKING:
     from cell.daemon.reload import ReloadWatcher, StationVersion
 
 S = PackMLState
-log = logging.getLogger("cell.daemon")
 
 # Where a validated new version of the station's files may replace the running one: nothing runs there.
 RESTING_STATES = frozenset({S.Stopped, S.Idle, S.Held, S.Aborted})
@@ -89,8 +89,11 @@ class StationController:
 
     def __init__(self, station: Station, *, acting_ids: dict[PackMLState, str], policy: AlarmPolicy,
                  sim_hooks: bool = False, connect_timeout_s: float = 10.0, modes: ModeCommands | None = None,
-                 production: ProductionFigures | None = None) -> None:
+                 production: ProductionFigures | None = None, log_name: str | None = None) -> None:
+        """`log_name`: the station's name before each of its log lines (a line daemon's stations share
+        one log)."""
         self.station = station
+        self.log = station_log(log_name)
         self.policy = policy
         self.modes = modes or ModeCommands()
         self.production = production
@@ -678,7 +681,7 @@ class StationController:
         with self._alarm_lock:
             self._pending.append(alarm)
             self._this_tick.append(alarm)
-        log.warning("alarm #%d [%s] %s: %s (%s) at t=%.3f", alarm.id, alarm.alarm_class, alarm.source,
+        self.log.warning("alarm #%d [%s] %s: %s (%s) at t=%.3f", alarm.id, alarm.alarm_class, alarm.source,
                     alarm.reason, alarm.code, alarm.time)
         self._remember({"time": alarm.time, "kind": "alarm", "source": alarm.source,
                         "message": f"#{alarm.id} [{alarm.alarm_class}] {alarm.reason}"})
@@ -690,7 +693,7 @@ class StationController:
         if event.kind == "alarm":
             return  # the alarm itself is logged once, with its id and class, by _on_alarm
         level = logging.INFO if event.kind in _LOGGED_KINDS else logging.DEBUG
-        log.log(level, "%s %s: %s", event.kind, event.source, event.message)
+        self.log.log(level, "%s %s: %s", event.kind, event.source, event.message)
         if level == logging.INFO:
             self._remember({"time": event.time, "kind": event.kind, "source": event.source,
                             "message": event.message})
@@ -719,7 +722,7 @@ class StationController:
             return
         if len(self._reported_errors) < 1000:
             self._reported_errors.add(key)
-        log.error("%s raised %s: %s\n%s", what, type(exc).__name__, exc,
+        self.log.error("%s raised %s: %s\n%s", what, type(exc).__name__, exc,
                   "".join(traceback.format_exception(exc)).rstrip())
 
     def _io_values(self) -> dict[str, dict[str, bool]]:

@@ -70,11 +70,12 @@ class LineController:
             production = (ProductionFigures(read_production_plan(config), wall_origin, now())
                           if wall_origin is not None else None)
             controller = StationController(station, acting_ids=read_acting_trees(config, load_document(
-                config.tree_path)), policy=read_alarm_policy(config), sim_hooks=True, production=production)
+                config.tree_path)), policy=read_alarm_policy(config), sim_hooks=True, production=production,
+                log_name=key)
             persistence = StatePersistence(records[key])
             settings = read_daemon_settings(config)
             shutdown = ShutdownSequence(controller.requests, stop_timeout_s=settings.stop_timeout_s,
-                                        abort_timeout_s=settings.abort_timeout_s)
+                                        abort_timeout_s=settings.abort_timeout_s, log_name=key)
             self.stations.append(StationUnderLifecycle(key, station, controller, persistence, shutdown))
         self.shutdown = LineShutdown(self.stations)
         self._answers: list[tuple[Future[Any], Any, BaseException | None]] = []

@@ -230,7 +230,8 @@ class LineDaemon(ServedDaemon):
         for one in self.controller.stations:
             records = records_of[one.key]
             self.counters[one.key] = PartCounters(Path(records.path), records.run_id, one.station.config.name)
-            one.controller.reload = ReloadWatcher(one.station, check_s=self.settings.reload_check_s).start()
+            one.controller.reload = ReloadWatcher(one.station, check_s=self.settings.reload_check_s,
+                                                 log_name=one.key).start()
 
     def _unwatch(self) -> None:
         for one in self.controller.stations if self.controller is not None else []:

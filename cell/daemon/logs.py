@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import os
 import sys
-from typing import ClassVar
+from typing import Any, ClassVar
 
 
 def configure_logging(*, verbose: bool) -> None:
@@ -33,3 +33,17 @@ class _JournalFormatter(logging.Formatter):
 
     def format(self, record: logging.LogRecord) -> str:
         return f"<{self._PRIORITY.get(record.levelno, 6)}>{super().format(record)}"
+
+
+class StationLog(logging.LoggerAdapter):
+    """The daemon's log with the station's name before each line (``ur5: alarm #3 ...``): a line
+    daemon's stations share one log, so each line says whose it is. Without a name, the lines as
+    a station daemon writes them."""
+
+    def process(self, msg: object, kwargs: Any) -> tuple[object, Any]:
+        name = (self.extra or {}).get("name")
+        return (f"{name}: {msg}" if name else msg), kwargs
+
+
+def station_log(name: str | None) -> StationLog:
+    return StationLog(logging.getLogger("cell.daemon"), {"name": name})

@@ -22,7 +22,6 @@ same, and waits for its result.
 from __future__ import annotations
 
 import hashlib
-import logging
 import threading
 import time
 import traceback
@@ -33,6 +32,7 @@ from typing import Any
 
 from cell.daemon.acting_trees import read_acting_trees
 from cell.daemon.alarm_policy import AlarmPolicy, read_alarm_policy
+from cell.daemon.logs import station_log
 from cell.errors import CellError, ConfigError, ConfigErrors, error_lines
 from cell.lifecycle import PackMLState
 from cell.station.config import StationConfig, load_station_config
@@ -40,8 +40,6 @@ from cell.station.runtime import Station
 from cell.tree.document import load_document
 from cell.tree.node import TreeContext
 from cell.tree.tree import Tree
-
-log = logging.getLogger("cell.daemon")
 
 # Tables whose change the running daemon cannot follow.
 _RESTART_TABLES = ("daemon", "records", "recording")
@@ -148,8 +146,10 @@ def build_version(station: Station, number: int) -> StationVersion:
 class ReloadWatcher:
     """Watches the station's files on its own thread; the controller takes and installs what it finds."""
 
-    def __init__(self, station: Station, *, check_s: float = 1.0) -> None:
+    def __init__(self, station: Station, *, check_s: float = 1.0, log_name: str | None = None) -> None:
+        """`log_name`: the station's name in the log (a line daemon's stations share one)."""
         self.station = station
+        self.log = station_log(log_name)
         self.check_s = check_s
         self._files = station_files(station.config)
         self._stamps = {path: _stamp(path) for path in self._files}
@@ -195,7 +195,7 @@ class ReloadWatcher:
             try:
                 self.check(force=force)
             except Exception as exc:  # the watcher must outlive any surprise in a build
-                log.error("reload check raised %s: %s\n%s", type(exc).__name__, exc,
+                self.log.error("reload check raised %s: %s\n%s", type(exc).__name__, exc,
                           "".join(traceback.format_exception(exc)).rstrip())
             finally:
                 with self._lock:
@@ -238,16 +238,16 @@ class ReloadWatcher:
             self._checked_at = time.time()
             self._lock.notify_all()
         if restart:
-            log.warning("reload: %s; the running version stays", restart)
+            self.log.warning("reload: %s; the running version stays", restart)
         for line in errors:
-            log.warning("reload: %s", line)
+            self.log.warning("reload: %s", line)
         if errors:
-            log.warning("reload: the new version is invalid; the running version %d stays", self._version)
+            self.log.warning("reload: the new version is invalid; the running version %d stays", self._version)
         if pending is not None:
-            log.info("reload: version %d is valid (%s); it applies when the station rests "
+            self.log.info("reload: version %d is valid (%s); it applies when the station rests "
                      "(Stopped, Idle, Held, Aborted)", pending.number, ", ".join(pending.changed))
         elif had_pending and not errors and not restart:
-            log.info("reload: the files are back to the running version %d", self._version)
+            self.log.info("reload: the files are back to the running version %d", self._version)
 
     def check_soon(self) -> None:
         """Force a check on the watcher thread without waiting (safe from a signal handler: no lock)."""
@@ -287,7 +287,7 @@ class ReloadWatcher:
             self._running_digest = version.digest
             self._applied = [*self._applied[-4:], {"version": version.number, "at": time.time(), "state": state,
                                                    "changed": version.changed}]
-        log.info("reload: version %d applied in %s (%s)", version.number, state, ", ".join(version.changed))
+        self.log.info("reload: version %d applied in %s (%s)", version.number, state, ", ".join(version.changed))
 
     def status(self) -> dict[str, Any]:
         with self._lock:

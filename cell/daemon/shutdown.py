@@ -13,24 +13,24 @@ thread (`RequestQueue.post` is reentrant) and set flags; the tick thread does th
 
 from __future__ import annotations
 
-import logging
 import signal
 import time
 from collections.abc import Callable
 from types import FrameType
 from typing import Any
 
+from cell.daemon.logs import station_log
 from cell.daemon.requests import RequestQueue
 from cell.lifecycle import PackMLState
 
 S = PackMLState
-log = logging.getLogger("cell.daemon")
 
 
 class ShutdownSequence:
     def __init__(self, requests: RequestQueue, *, stop_timeout_s: float, abort_timeout_s: float,
-                 on_reload: Callable[[], None] | None = None) -> None:
+                 on_reload: Callable[[], None] | None = None, log_name: str | None = None) -> None:
         self.requests = requests
+        self.log = station_log(log_name)   # the station's name in the log under a line daemon
         self.stop_timeout_s = stop_timeout_s
         self.abort_timeout_s = abort_timeout_s
         self.on_reload = on_reload
@@ -77,30 +77,30 @@ class ShutdownSequence:
             self.phase, self.cause = "stopping", self._signals[0]
             self.deadline = now + self.stop_timeout_s
             if state in (S.Stopped, S.Aborted):
-                log.info("shutdown: %s: the station is %s: exit 0", self.cause, state.name)
+                self.log.info("shutdown: %s: the station is %s: exit 0", self.cause, state.name)
                 return 0
-            log.info("shutdown: %s: stopping the station (exit once Stopped, at most %g s)", self.cause,
+            self.log.info("shutdown: %s: stopping the station (exit once Stopped, at most %g s)", self.cause,
                      self.stop_timeout_s)
             self.requests.post("command", f"signal {self.cause}", command="stop")
         if count >= 3 and self.phase != "now":
             self.phase = "now"
-            log.warning("shutdown: third signal (%s): exiting now", self._signals[2])
+            self.log.warning("shutdown: third signal (%s): exiting now", self._signals[2])
             return 1
         if count >= 2 and self.phase == "stopping" and state not in (S.Stopped, S.Aborted):
             self._abort(now, f"second signal ({self._signals[1]})")
         if self.phase == "stopping":
             if state is S.Stopped or state is S.Aborted:
-                log.info("shutdown: the station is %s: exit 0", state.name)
+                self.log.info("shutdown: the station is %s: exit 0", state.name)
                 return 0
             if now >= self.deadline:
                 self._abort(now, f"not Stopped within {self.stop_timeout_s:g} s")
             return None
         if self.phase == "aborting":
             if state is S.Aborted or state is S.Stopped:
-                log.warning("shutdown: the station is %s after an abort: exit 1", state.name)
+                self.log.warning("shutdown: the station is %s after an abort: exit 1", state.name)
                 return 1
             if now >= self.deadline:
-                log.error("shutdown: not Aborted within %g s (state %s): exit 1", self.abort_timeout_s, state.name)
+                self.log.error("shutdown: not Aborted within %g s (state %s): exit 1", self.abort_timeout_s, state.name)
                 return 1
         return None
 
@@ -108,7 +108,7 @@ class ShutdownSequence:
         self.phase = "aborting"
         self.we_aborted = True
         self.deadline = now + self.abort_timeout_s
-        log.warning("shutdown: %s: aborting the station (at most %g s)", why, self.abort_timeout_s)
+        self.log.warning("shutdown: %s: aborting the station (at most %g s)", why, self.abort_timeout_s)
         self.requests.post("command", f"shutdown: {why}", command="abort")
 
     def status(self) -> dict[str, Any] | None:

@@ -5,6 +5,7 @@ of a line tick boundary, a command answered only after the snapshot that shows i
 from __future__ import annotations
 
 import os
+import re
 import signal
 from collections.abc import Iterator
 from pathlib import Path
@@ -44,6 +45,8 @@ def test_a_killed_api_process_of_a_line_comes_back_with_an_alarm_and_the_line_ru
     assert alarm["alarm_class"] == "info" and alarm["source"] == "control_api"
     line.wait_for("the alarm cleared", lambda s: [a["cleared_time"] is not None for a in _api_down(s)] == [True])
     assert "the control API's process exited (code -9)" in line.log()
+    # The alarm's log line names the station whose alarm it is (the line's first, its PackML unit).
+    assert re.search(r"ur5: alarm #\d+ \[info\] control_api: the control API's process exited", line.log())
     # Commands work again (the token reached the new process) and reach every station.
     assert set(line.ok("reset")["stations"]) == STATIONS
 
@@ -64,3 +67,8 @@ def test_a_line_command_is_answered_after_the_snapshot_that_shows_it(line: Daemo
     # Each station's alarms, counters and figures came with its snapshot, as a station daemon's do.
     for key, entry in held["stations"].items():
         assert entry["key"] == key and "alarm_history" in entry and "counters" in entry
+    # The stations share one log: each state change names its station.
+    log = line.log()
+    for key in STATIONS:
+        assert f"{key}: state lifecycle: Stopped -> Resetting (Reset" in log
+        assert f"{key}: state lifecycle: Execute -> Holding (Hold" in log

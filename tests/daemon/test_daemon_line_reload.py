@@ -115,6 +115,8 @@ def test_one_station_reloads_at_rest_while_the_others_run(line_copy: Path, tmp_p
     finally:
         daemon.stop()
     assert re.search(r"reload: version \d+ applied in Held", daemon.log())
+    # The line's stations share one log: each reload line names its station.
+    assert "amr: reload: version 2 applied in Stopped" in daemon.log()
 
 
 def test_cell_ctl_speaks_to_a_line_daemon(line_copy: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
