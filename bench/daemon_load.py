@@ -24,7 +24,8 @@ The load processes share the daemon's cores (there is no other machine, and the 
 127.0.0.0/8 only). --load-nice and --load-cpus lower their priority or pin them to some CPUs, standing in
 for clients on another machine; the JSON says what was used ("load_generator").
 
-    python bench/daemon_load.py --json [--clients 200] [--workers 4] [--phase-s 62] [--interval 0.5]
+    python bench/daemon_load.py --json [--station qc_station | trees/line.toml] [--clients 200]
+                                [--workers 4] [--phase-s 62] [--interval 0.5]
                                 [--load-nice 0] [--load-cpus 0,1] [--accept-encoding "gzip, deflate"]
 """
 
@@ -222,6 +223,8 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=4, help="load-generating processes")
     parser.add_argument("--timeout", type=float, default=15.0, help="one request's limit")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--station", default="qc_station", help="the station or line file the daemon runs "
+                        "(trees/line.toml: a line daemon, served the same way)")
     parser.add_argument("--load-nice", type=int, default=0, help="nice increment of the load processes (0..19)")
     parser.add_argument("--load-cpus", type=lambda text: [int(c) for c in text.split(",")], default=None,
                         help="CPUs the load processes may run on, e.g. 1 (default: any)")
@@ -233,14 +236,14 @@ def main() -> int:
         parser.error("--clients 1..1000, --phase-s 1..600, --interval >= 0, --workers 1..16")
     if not 0 <= args.load_nice <= 19:
         parser.error("--load-nice 0..19")
-    result: dict[str, Any] = {"benchmark": "daemon_load", "station": "qc_station", "cpus": os.cpu_count(),
+    result: dict[str, Any] = {"benchmark": "daemon_load", "station": args.station, "cpus": os.cpu_count(),
                               "load_average_before": [round(x, 2) for x in os.getloadavg()],
                               "load_generator": {"processes": args.workers, "nice": args.load_nice,
                                                  "cpus": args.load_cpus or sorted(os.sched_getaffinity(0)),
                                                  "accept_encoding": args.accept_encoding,
                                                  "same_machine": True, "loopback": True}}
     with tempfile.TemporaryDirectory(prefix="cell-daemon-load-") as tmp:
-        daemon = BenchDaemon("qc_station", Path(tmp), ["--autostart", "--seed", str(args.seed)])
+        daemon = BenchDaemon(args.station, Path(tmp), ["--autostart", "--seed", str(args.seed)])
         try:
             daemon.wait_state("Execute", 120.0)
             result["url"] = daemon.url

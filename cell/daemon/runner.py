@@ -158,7 +158,6 @@ class Daemon(ServedDaemon):
                                                              connect_timeout_s=opts.connect_timeout_s,
                                                              modes=modes, production=production)
             self.signal_names = read_signal_names(config, controller.io_roles)
-            self._watch_status(controller)
             station.connect(opts.connect_timeout_s)
             session.add_station(config.name, station, tick_results=False)
             recorder = session.recorders.get(config.name)
@@ -176,6 +175,8 @@ class Daemon(ServedDaemon):
             cleanup.append(("the counters", self.counters.close))
             self.watcher = controller.reload = ReloadWatcher(station, check_s=settings.reload_check_s).start()
             cleanup.append(("the reload watcher", self.watcher.close))
+            # After the counters and the watcher: the first status served already has them.
+            self._watch_status(controller)
             self.plant = self._plant(config, controller, records, db_path, token_path)
             if self.plant is not None:
                 cleanup.append(("the plant interfaces", self.plant.close))
