@@ -18,7 +18,10 @@ The pieces, one idea each:
 - `coming_to_rest`: Holding, Suspending and Stopping end only once every robot is at rest;
 - `reload`: hot reload of the station's files; `recovery`: what survives a crash; `shutdown`:
   signals and the Stop/Abort sequence; `systemd`: readiness and watchdog notifications;
-- `runner`: wires them together; `client`: what ``cell ctl`` speaks.
+- `served`: what both daemons serve alike (the API's process, the versioned status); `station_parts`: a
+  station's alarms, counters and figures taken with its snapshot;
+- `runner`: wires them together for one station, `line_daemon` (`line_controller`, `line_status`) for a
+  line file's stations; `client`: what ``cell ctl`` speaks.
 
 docs/daemon.md is the operator's and integrator's description of all of it.
 """
