@@ -3,8 +3,9 @@
 For a station the run covers its TOML (every table the core reads), its tree (XML, unknown nodes,
 ports, device roles, the data flow), its [lifecycle] trees, and every table the tree's skills declare
 (`cell.station.tables`): parsed as the station would parse them, with each pose or joint name a node
-gives checked against them. A problem in one does not hide the others: a TOML file that is not TOML
-still has its tree checked, alone.
+gives checked against them, and its ``[sim]`` table as ``--sim`` reads it (its world is built, no
+device: `cell.station.sim_check`). A problem in one does not hide the others: a TOML file that is not
+TOML still has its tree checked, alone.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from cell.errors import CellError, ConfigError, ConfigErrors, SourceError, Sourc
 
 # The tree runtime (py_trees, numpy) is imported where it is used: `cell --help` must not pay for it.
 if TYPE_CHECKING:
-    from cell.station.config import StationConfig
+    from cell.station.config import SimSpec, StationConfig
     from cell.tree.document import TreeDocument
     from cell.tree.registry import NodeRegistry
 
@@ -116,7 +117,8 @@ def tree_problems(path: Path, registry: NodeRegistry) -> list[Problem]:
             found.extend(problems_of(exc, station))
         else:
             if config.tree_path.resolve() == path.resolve():
-                return [p for e in problems for p in problems_of(e, station)] + station_problems(config, registry)
+                return [p for e in problems for p in problems_of(e, station)] + station_problems(config, registry) + \
+                    sim_problems(config.sim, config.directory, station)
     return found + _tree_alone(path, registry)
 
 
@@ -154,7 +156,7 @@ def toml_problems(path: Path, registry: NodeRegistry) -> list[Problem]:
                 read_cells(line)
             except (ConfigError, ConfigErrors) as exc:
                 found += problems_of(exc, path)
-        return found
+        return found + sim_problems(line.sim, path.parent, path, what="line")
     if not tables & {"station", "devices"}:
         if "parts" in tables:
             from catalog.parts import Catalog
@@ -169,7 +171,15 @@ def toml_problems(path: Path, registry: NodeRegistry) -> list[Problem]:
         raise SourceError(str(path), None, "not a station file (no [station] or [devices] table), a line file "
                                            "([line]) or a catalog ([parts] / [objects])")
     config, problems = read_station_config(path, registry)
-    return [p for e in problems for p in problems_of(e, path)] + station_problems(config, registry)
+    return [p for e in problems for p in problems_of(e, path)] + station_problems(config, registry) + \
+        sim_problems(config.sim, config.directory, path)
+
+
+def sim_problems(sim: SimSpec, directory: Path, path: Path, *, what: str = "station") -> list[Problem]:
+    """The ``[sim]`` table as ``--sim`` reads it: its world is built (no device is)."""
+    from cell.station.sim_check import sim_table_errors
+
+    return [p for e in sim_table_errors(sim, directory, what=what) for p in problems_of(e, path)]
 
 
 def station_problems(config: StationConfig, registry: NodeRegistry) -> list[Problem]:
