@@ -50,7 +50,8 @@ from devices.scara.adapter import ClearCoreScara, read_link_settings
 from devices.scara.sim_controller import CONTROLLER_TO_HOST, LineFaults, SimulatedClearCore
 from devices.scara.sim_robot import SimulatedScara
 from devices.vacuum.sim import SimVacuumGripper
-from worlds.imaging.render import PlacedPart
+from worlds.imaging.camera_model import IMAGE_MODELS, table_scene
+from worlds.imaging.render import Lighting, PlacedPart
 from worlds.scara.camera import CHAMELEON3_SIZE, FixedCamera, FixedCameraModel, Flat, disc
 
 # The paper's result over its 50 placements (seed 001, abstract and section V.B): mean |e| in x and y.
@@ -331,6 +332,9 @@ class ScaraCellWorld(World):
         self.max_parts = p.get_int("parts", 0, min=0)
         self.layout = read_layout(p)
         model, blur, noise = read_camera(p)
+        # Which image model the camera renders with: "own" (worlds/scara/camera.py) or "independent"
+        # (worlds/imaging/camera_model/table_scene.py), so a scenario can run on both (issue 19).
+        self.image_model = p.get_str("image_model", "own", choices=IMAGE_MODELS)
         p.finish()
         self.camera = FixedCamera(model, self.layout.plate_top_z, blur_px=blur, read_noise_dn=noise)
         self._check_in_view(p)
@@ -338,6 +342,9 @@ class ScaraCellWorld(World):
         self._scene_rng = np.random.default_rng(streams[0])
         self._camera_rng = np.random.default_rng(streams[1])
         self._robot_rng = np.random.default_rng(streams[2])
+        self.independent: table_scene.TableCamera | None = None
+        if self.image_model == "independent":
+            self.independent = table_scene.TableCamera(model, Lighting.room(), blur, noise, self._camera_rng)
         self.robot: SimulatedScara | ClearCoreScara | None = None
         self._serial: _SerialScara | None = None
         self.gripper: SimVacuumGripper | None = None
@@ -496,11 +503,28 @@ class ScaraCellWorld(World):
     def frame(self) -> np.ndarray:
         """What the fixed camera sees now: the plate in region B and the cylinders standing in region A."""
         lay = self.layout
+        if self.independent is not None:
+            self.frames += 1
+            return self.independent.render(self._solids())
         flats = self._plate_flats(self.plate) if self.plate is not None and self.plate.filled_by is None else []
         top = disc(lay.cylinder_diameter_mm)
         flats += [Flat(PlacedPart(top, c.x, c.y, 0.0), lay.cylinder_top_z) for c in self.standing()]
         self.frames += 1
         return self.camera.render(flats, self._camera_rng)
+
+    def _solids(self) -> list[table_scene.Solid]:
+        """The same scene as `frame` draws, as solids for the second image model."""
+        lay = self.layout
+        solids = [table_scene.cylinder(c.x, c.y, lay.cylinder_diameter_mm, lay.table_z_mm, lay.cylinder_top_z)
+                  for c in self.standing()]
+        plate = self.plate
+        if plate is not None and plate.filled_by is None:
+            hole = (plate.hole_local, lay.hole_diameter_mm) if plate.hole_local is not None else None
+            square = (plate.square, lay.square_hole_mm) if plate.square is not None else None
+            assert self.independent is not None
+            solids.append(table_scene.plate((plate.x, plate.y), plate.angle_rad, lay.plate_size_mm, lay.table_z_mm,
+                                            lay.plate_top_z, hole, square, self.independent.corner_radius_mm))
+        return solids
 
     # -- the gripper's physics ----------------------------------------------------------------------------
     def _pick(self, tool: Pose) -> str | None:
@@ -633,6 +657,7 @@ class ScaraCellWorld(World):
             "positioning_error_mm": stats,
             "paper_mean_abs_error_mm": list(PAPER_MEAN_ERROR_MM),
             "link": self.link,
+            "image_model": self.image_model,
             "frames": self.frames,
             "per_placement": [p.to_json() for p in done],
         }
