@@ -44,8 +44,10 @@ def _robot_harness(emulator: URControllerEmulator, robot: URRobot) -> RobotHarne
         linear_target=home_pose.moved(dx=20.0, dy=-15.0, dz=-30.0),
         unreachable_pose=Pose(2000.0, 0.0, 300.0, 0.0, math.pi, 0.0),
         wait=_wall_wait, inject_protective_stop=emulator.protective_stop,
-        joint_speed=1.5, joint_accel=6.0, slow_joint_speed=0.6, linear_speed=150.0,
-        linear_accel=1500.0, move_timeout_s=4.0)
+        # The slow move lasts about 4 s on the wall clock: long enough that a test starved for a second or two
+        # on a loaded machine still stops or faults it while it runs (the emulator's motion does not wait).
+        joint_speed=1.5, joint_accel=6.0, slow_joint_speed=0.2, linear_speed=150.0,
+        linear_accel=1500.0, move_timeout_s=10.0)
 
 
 class TestURRtdeRobot(RobotContract):
