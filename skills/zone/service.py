@@ -323,7 +323,11 @@ def _guard_robots(service: ZoneService, devices: Any) -> None:
     for role, sides in by_robot.items():
         device = devices.get(role)
         if device is not None and not isinstance(device, GuardedRobot):
-            devices[role] = guard(device, sides)
+            guarded = guard(device, sides)
+            # Every role of that one device (``io = "robot"``) gets the guard: the station keeps one
+            # device under both roles, polled and alarmed once (`cell.daemon.health`).
+            for alias in [r for r, d in devices.items() if d is device]:
+                devices[alias] = guarded
 
 
 def zone_service(node: Node) -> ZoneService:
