@@ -483,7 +483,7 @@ class StationController:
         station.context = version.context
         station.tree = version.main
         station.trees = version.trees
-        station.pollers[:] = version.pollers   # the old skills' services go with their trees
+        station.pollers[:] = version.pollers   # the station's services' polls (the version shares them)
         self.acting = version.acting
         self.policy = version.policy
         for tree in old_trees:

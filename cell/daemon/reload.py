@@ -44,7 +44,9 @@ from cell.tree.tree import Tree
 log = logging.getLogger("cell.daemon")
 
 # Tables whose change the running daemon cannot follow.
-_RESTART_TABLES = ("daemon", "records", "recording")
+# The zone service is made once, when the station is built (its arbiter's handshake state, the robot's
+# guard), and a reload shares it: a new [zones] table needs a restart rather than being ignored.
+_RESTART_TABLES = ("daemon", "records", "recording", "zones")
 Stamp = tuple[int, int]   # (mtime_ns, size); (-1, -1) for a missing file
 
 
@@ -133,7 +135,7 @@ def build_version(station: Station, number: int) -> StationVersion:
     acting_ids = read_acting_trees(config, load_document(config.tree_path))
     # The new version is built the way the station was (Station.build, on the running devices: shared
     # root blackboard, setup errors as PATH:LINE); only its trees, context and pollers are kept. Its
-    # pollers (a zone arbiter) start when the version is installed, not while it is only validated.
+    # pollers are the running services' (a zone arbiter: shared, see Station.build).
     scratch = Station(config, station.registry, replace(station.options, clock=station.clock))
     scratch.build(on=station)
     main = scratch.tree

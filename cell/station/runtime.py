@@ -100,12 +100,16 @@ class Station:
     def build(self, *, on: Station | None = None, restart_of: Station | None = None) -> None:
         """Build the world, the devices, the services and the main tree. With `on` (the daemon's
         reload): a new version of the station's files on `on`'s running world and devices, sharing
-        its services (alarms, records, ...) but with its own pollers, which start when the version is
-        installed; nothing is connected or started here. With `restart_of` (a scenario's restarted
-        process): this station's own services on the world and devices `restart_of` left running."""
+        its services (alarms, records, the plugged-in ones such as the zone arbiter) and so their
+        pollers, which the version carries to its install; nothing is connected or started here.
+        With `restart_of` (a scenario's restarted process): this station's own services on the world
+        and devices `restart_of` left running."""
         if on is not None:
             self.world = on.world
             self.devices = on.devices
+            # The plugged-in services are shared, not made again (a zone arbiter keeps its handshake state
+            # and the robot's guard): their polls must go on, or the new version's zone is never polled.
+            self.pollers[:] = on.pollers
             services = replace(on.context.services, station=self.config, pollers=self.pollers,
                                plugins=dict(on.context.services.plugins))
             self.context = TreeContext(clock=self.clock, devices=self.devices, services=services)
