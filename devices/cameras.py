@@ -26,7 +26,7 @@ import numpy as np
 
 from devices.base import Clock, DeviceFault, OpStatus
 from devices.factory import BuildContext
-from devices.interfaces import Frame
+from devices.interfaces import Camera, Frame
 from devices.kinds import DeviceKind
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -411,5 +411,5 @@ def build_image_folder(ctx: BuildContext) -> ImageFolderCamera:
     return camera
 
 
-OPENCV = DeviceKind("opencv", build=build_opencv, simulated_as="simulate_camera")
-IMAGE_FOLDER = DeviceKind("image_folder", build=build_image_folder, simulated_as="simulate_camera")
+OPENCV = DeviceKind("opencv", build=build_opencv, simulated_as="simulate_camera", provides=(Camera,))
+IMAGE_FOLDER = DeviceKind("image_folder", build=build_image_folder, simulated_as="simulate_camera", provides=(Camera,))

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from devices.base import DeviceFault, OpStatus
 from devices.factory import BuildContext
-from devices.interfaces import DigitalIO
+from devices.interfaces import DigitalIO, VacuumGripper
 from devices.kinds import DeviceKind
 
 
@@ -88,4 +88,4 @@ def build(ctx: BuildContext) -> IOVacuumGripper:
     return IOVacuumGripper(ctx.role, io, output=output, sensor=sensor, active_high=active_high)
 
 
-KIND = DeviceKind("io_vacuum", build=build, simulated_as="simulate_vacuum")
+KIND = DeviceKind("io_vacuum", build=build, simulated_as="simulate_vacuum", provides=(VacuumGripper,))

@@ -92,4 +92,4 @@ def build(ctx: BuildContext) -> NamedIO:
 
 
 # Signal names over another device: under --sim the same names over the simulated device.
-KIND = DeviceKind("io_names", build=build, simulated_as="simulate_named_io", wraps=True)
+KIND = DeviceKind("io_names", build=build, simulated_as="simulate_named_io", wraps=True, provides=(DigitalIO,))

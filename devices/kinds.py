@@ -50,6 +50,10 @@ class DeviceKind:
     simulated_as: str | None = None        # the world method that builds its stand-in; None: not simulated
     wraps: bool = False                    # simulated as itself over simulated devices, if no stand-in
     replaced_by: str | None = None         # deprecated: what a station file should say instead
+    # What a device of this kind is (`devices.interfaces` protocols, or its adapter's class), so that
+    # `cell validate` checks the tree's device ports without building it; the widest over the real device
+    # and its stand-ins, so validate never refuses what the build accepts. None: not declared, not checked.
+    provides: tuple[type, ...] | None = None
 
     def __call__(self, ctx: BuildContext) -> Device:
         """The real device (`DeviceFactory`), unconnected."""

@@ -194,7 +194,9 @@ def _built_tree_problems(config: StationConfig, doc: TreeDocument, registry: Nod
     from cell.tree.node import TreeContext
 
     found: list[Problem] = []
-    roles: dict[str, type | None] = {role: None for role in config.devices}   # roles known, kinds not built
+    from cell.station.device_types import declared_device_types
+
+    roles = declared_device_types(config)   # each role's kind's interfaces: nothing built or connected
     try:
         build_station_tree(config, registry, TreeContext(clock=SimClock()), device_roles=roles, doc=doc)
     except _ERRORS as exc:

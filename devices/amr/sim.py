@@ -13,6 +13,7 @@ from __future__ import annotations
 from algo.geometry import Pose
 from devices.base import Clock
 from devices.cartesian.sim import Limits, SimCartesianRobot
+from devices.interfaces import Robot
 from devices.kinds import DeviceKind
 
 LD90_MAX_SPEED_MM_S = 1350.0
@@ -42,4 +43,4 @@ class SimAMR(SimCartesianRobot):
 
 
 # Simulated only (no real adapter yet): a station names it and runs under --sim.
-KIND = DeviceKind("amr", simulated_as="simulate_amr")
+KIND = DeviceKind("amr", simulated_as="simulate_amr", provides=(Robot,))

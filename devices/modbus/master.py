@@ -538,4 +538,4 @@ def describe(exchange: BusExchange) -> dict[str, Any]:
     }
 
 
-KIND = DeviceKind("modbus_slave_arms", build=build, simulated_as="simulate_slave_arms")
+KIND = DeviceKind("modbus_slave_arms", build=build, simulated_as="simulate_slave_arms", provides=(SlaveArmBus,))

@@ -35,7 +35,7 @@ from algo.geometry import Pose
 from devices.arm_model import KinematicArm
 from devices.base import DeviceFault, OpStatus
 from devices.factory import BuildContext
-from devices.interfaces import Direction, RobotState
+from devices.interfaces import DigitalIO, Direction, Robot, RobotState
 from devices.kinds import DeviceKind
 from devices.params import Params
 from devices.scara import protocol as p
@@ -684,4 +684,4 @@ def build(ctx: BuildContext) -> ClearCoreScara:
                           watchdog_s=settings.watchdog_s, home_on_connect=settings.home_on_connect)
 
 
-KIND = DeviceKind("clearcore", build=build, simulated_as="simulate_scara")
+KIND = DeviceKind("clearcore", build=build, simulated_as="simulate_scara", provides=(Robot, DigitalIO))

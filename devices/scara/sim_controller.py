@@ -28,6 +28,7 @@ import serial
 from algo.geometry import Pose
 from devices.base import Clock
 from devices.factory import BuildContext
+from devices.interfaces import DigitalIO, Robot
 from devices.kinds import DeviceKind
 from devices.nullmodem import NullModem
 from devices.scara import protocol as p
@@ -509,4 +510,4 @@ def build_simulated_link(ctx: BuildContext) -> ClearCoreScara:
 # the SCARA cell's ``[sim] link = "serial"`` does the same under --sim.
 KIND = DeviceKind("clearcore_sim", build=build_simulated_link, simulated_as="simulate_scara",
                   replaced_by='write kind = "clearcore" and run with --sim (the SCARA cell\'s [sim] link = "serial" '
-                              'puts the adapter on the simulated controller)')
+                              'puts the adapter on the simulated controller)', provides=(Robot, DigitalIO))

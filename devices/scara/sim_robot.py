@@ -20,7 +20,7 @@ import numpy as np
 from algo.geometry import Pose
 from devices.base import Clock, DeviceFault, OpStatus
 from devices.factory import BuildContext
-from devices.interfaces import Direction
+from devices.interfaces import DigitalIO, Direction, Robot
 from devices.kinds import DeviceKind
 from devices.scara import protocol as p
 from devices.scara.adapter import read_link_settings
@@ -160,4 +160,4 @@ def build(ctx: BuildContext) -> SimulatedScara:
 
 # A simulator registered as a real kind: deprecated, --sim is the one way to a simulator.
 KIND = DeviceKind("scara_sim", build=build, simulated_as="simulate_scara",
-                  replaced_by='write kind = "clearcore" and run with --sim')
+                  replaced_by='write kind = "clearcore" and run with --sim', provides=(Robot, DigitalIO))

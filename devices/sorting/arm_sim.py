@@ -27,6 +27,7 @@ import numpy as np
 
 from algo.geometry import Pose
 from devices.base import Clock, MoveRefused
+from devices.interfaces import Robot
 from devices.kinds import DeviceKind
 from devices.motion import JointMotion, LinearMotion
 from devices.sim_arm import SimArm, Target
@@ -139,4 +140,4 @@ class SimParallelArm(SimArm):
 
 
 # Simulated only (no real adapter yet): a station names it and runs under --sim.
-KIND = DeviceKind("parallel_arm", simulated_as="simulate_parallel_arm")
+KIND = DeviceKind("parallel_arm", simulated_as="simulate_parallel_arm", provides=(Robot,))

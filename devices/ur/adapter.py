@@ -30,7 +30,7 @@ from typing import Any, Literal
 from algo.geometry import Pose
 from devices.base import Clock, DeviceFault, OpStatus
 from devices.factory import BuildContext
-from devices.interfaces import Direction, RobotState
+from devices.interfaces import DigitalIO, Direction, Robot, RobotState
 from devices.kinds import DeviceKind
 from devices.ur.kinematics import UR5_JOINT_LIMITS, URKinematics, joint_values, pose_error, rotation_between
 from devices.ur.link import WorkerLink
@@ -595,4 +595,4 @@ def build(ctx: BuildContext) -> URRobot:
     return URRobot(ctx.role, settings, ctx.clock)
 
 
-KIND = DeviceKind("ur_rtde", build=build, simulated_as="simulate_ur5")
+KIND = DeviceKind("ur_rtde", build=build, simulated_as="simulate_ur5", provides=(Robot, DigitalIO))

@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 from algo.geometry import Pose
 from devices.base import Clock, DeviceFault, OpStatus
+from devices.interfaces import VacuumGripper
 from devices.kinds import DeviceKind
 
 
@@ -92,4 +93,4 @@ class SimVacuumGripper:
 
 
 # Simulated only (no real adapter yet): a station names it and runs under --sim.
-KIND = DeviceKind("vacuum_cup", simulated_as="simulate_vacuum")
+KIND = DeviceKind("vacuum_cup", simulated_as="simulate_vacuum", provides=(VacuumGripper,))

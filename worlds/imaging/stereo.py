@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from devices.base import Clock, DeviceFault, OpStatus
-from devices.interfaces import Frame
+from devices.interfaces import Camera, Frame
 from devices.kinds import DeviceKind
 
 PAPER_SIZE = (640, 480)          # paper 002 section VI: "two cameras with resolution of 480x640 pixels"
@@ -414,4 +414,4 @@ class SimStereoCamera:
 
 
 # Simulated only (no real adapter yet): a station names it and runs under --sim.
-KIND = DeviceKind("stereo_camera", simulated_as="simulate_camera")
+KIND = DeviceKind("stereo_camera", simulated_as="simulate_camera", provides=(Camera,))

@@ -59,7 +59,7 @@ from devices.cartesian.sim import SimCartesianRobot
 from devices.collision.arms import ArmBody, ArmVolumes, body_for, read_arm_volumes
 from devices.collision.shapes import Capsule, ZoneVolume, min_distance, read_zone_volume
 from devices.factory import BuildContext, World, WorldContext
-from devices.interfaces import Direction
+from devices.interfaces import DigitalIO, Direction
 from devices.kinds import DeviceKind, simulate
 from devices.params import Params, TomlSource
 from devices.robot_proxy import RobotProxy
@@ -703,5 +703,5 @@ __all__ = ["RobotOnWires", "StationView", "ZoneLineWorld", "build"]
 
 
 # Simulated only (no real adapter yet): a station names it and runs under --sim.
-IO_MODULE_KIND = DeviceKind("io_module", simulated_as="simulate_io_module")
-WIFI_IO_KIND = DeviceKind("wifi_io", simulated_as="simulate_wifi_io")
+IO_MODULE_KIND = DeviceKind("io_module", simulated_as="simulate_io_module", provides=(DigitalIO,))
+WIFI_IO_KIND = DeviceKind("wifi_io", simulated_as="simulate_wifi_io", provides=(DigitalIO,))

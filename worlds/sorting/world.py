@@ -74,7 +74,7 @@ import numpy as np
 from algo.geometry import Pose
 from devices.base import Clock, Device, DeviceFault, OpStatus
 from devices.factory import BuildContext, World, WorldContext
-from devices.interfaces import Direction
+from devices.interfaces import DigitalIO, Direction
 from devices.kinds import DeviceKind, simulate
 from devices.modbus.master import settings_from_params, units_from_params
 from devices.modbus.sim_slaves import SimSlaveLine
@@ -501,4 +501,4 @@ def build(ctx: WorldContext) -> SortingLineWorld:
 
 
 # Simulated only (no real adapter yet): a station names it and runs under --sim.
-TABLE_SENSOR_KIND = DeviceKind("table_sensor", simulated_as="simulate_table_sensor")
+TABLE_SENSOR_KIND = DeviceKind("table_sensor", simulated_as="simulate_table_sensor", provides=(DigitalIO,))
