@@ -135,10 +135,11 @@ def test_production_figures_io_names_and_the_robot_on_the_page(qc: DaemonProcess
     _open(browser, qc)
     _wait(browser, "the OEE shown", lambda b: re.fullmatch(r"\d+\.\d %", b.find_element(
         By.CSS_SELECTOR, '#oee dd[data-counter="OEE"]').text))
-    _wait(browser, "the cycle plot", lambda b: b.find_elements(By.CSS_SELECTOR, "#cycle-svg polyline.cycles"))
-    points = browser.find_element(By.CSS_SELECTOR, "#cycle-svg polyline.cycles").get_attribute("points")
+    # The plot is redrawn with every status: read it in the page, in one go (a found element goes stale).
+    points = _wait(browser, "the cycle plot", lambda b: b.execute_script(
+        "const p = document.querySelector('#cycle-svg polyline.cycles'); return p && p.getAttribute('points')"))
     assert len(points.split()) >= 1
-    assert browser.find_elements(By.CSS_SELECTOR, "#cycle-svg line.ideal")   # the ideal cycle from the file
+    assert browser.execute_script("return !!document.querySelector('#cycle-svg line.ideal')")   # the file's ideal cycle
     # The I/O chips and the events are rebuilt as they change: read them in the page, in one go.
     chip = _wait(browser, "the I/O chip", lambda b: b.execute_script(
         "const c = document.querySelector('#io .signal[data-signal=\"digital_in0\"]'); return c && c.textContent"))
@@ -152,7 +153,7 @@ def test_production_figures_io_names_and_the_robot_on_the_page(qc: DaemonProcess
     # The last camera image, loaded by the browser, with the vision's overlays drawn over it.
     _wait(browser, "a camera image", lambda b: b.execute_script(
         "const i = document.querySelector('#camera-box img'); return i && i.complete && i.naturalWidth > 0"))
-    overlays = browser.find_elements(By.CSS_SELECTOR, "#camera-box svg.overlay > *")
+    overlays = browser.execute_script("return document.querySelectorAll('#camera-box svg.overlay > *').length")
     assert overlays, "no overlay drawn over the camera image"
     camera = max(qc.status()["cameras"].items(), key=lambda item: item[1]["timestamp"])
     assert camera[0] in ("flange_camera", "fixed_camera") and camera[1]["overlays"]
