@@ -53,9 +53,10 @@ class LineShutdown:
 class LineController:
     def __init__(self, stations: dict[str, Station], records: dict[str, PartRecords],
                  on_state: Callable[[StateChange], None], now: Callable[[], float], *,
-                 wall_origin: float | None = None) -> None:
-        """`wall_origin`: the epoch time of station time 0, for each station's shifts and OEE (the
-        daemon's; None: no production figures)."""
+                 sim_hooks: bool = False, wall_origin: float | None = None) -> None:
+        """`sim_hooks`: the simulators' test hooks and fault injection are on (``--sim`` and line
+        scenarios; as for one station, never on real devices). `wall_origin`: the epoch time of station
+        time 0, for each station's shifts and OEE (the daemon's; None: no production figures)."""
         from cell.daemon.acting_trees import read_acting_trees
         from cell.daemon.alarm_policy import read_alarm_policy
         from cell.daemon.oee import ProductionFigures, read_production_plan
@@ -70,7 +71,7 @@ class LineController:
             production = (ProductionFigures(read_production_plan(config), wall_origin, now())
                           if wall_origin is not None else None)
             controller = StationController(station, acting_ids=read_acting_trees(config, load_document(
-                config.tree_path)), policy=read_alarm_policy(config), sim_hooks=True, production=production,
+                config.tree_path)), policy=read_alarm_policy(config), sim_hooks=sim_hooks, production=production,
                 log_name=key)
             persistence = StatePersistence(records[key])
             settings = read_daemon_settings(config)

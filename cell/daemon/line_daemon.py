@@ -125,7 +125,7 @@ class LineDaemon(ServedDaemon):
             # Station time 0 as a time of day (shifts, the page's clock), as for one station.
             self.wall_origin = time.time() - clock.now()
             self.controller = LineController(line.stations, session.records, self._on_state, clock.now,
-                                             wall_origin=self.wall_origin)
+                                             sim_hooks=opts.sim, wall_origin=self.wall_origin)
             self.output = config.output if config.output in line.stations else list(line.stations)[-1]
             self._watch(session.records)
             self._watch_status(self.controller)

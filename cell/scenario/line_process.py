@@ -63,7 +63,8 @@ class LineProcess:
             line.connect()
             session.start(tick_results=not lifecycle)
             if lifecycle:
-                self.lifecycle = LineController(line.stations, session.records, observers.on_state, clock.now)
+                self.lifecycle = LineController(line.stations, session.records, observers.on_state, clock.now,
+                                                sim_hooks=True)
                 self.shutdown = self.lifecycle.shutdown
         except BaseException:
             self._close_all()

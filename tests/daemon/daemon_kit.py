@@ -41,8 +41,10 @@ class DaemonProcess:
     """One daemon. `start()` waits until it listens; `stop()` ends it by its pid (SIGKILL as a last resort)."""
 
     def __init__(self, station: Path, data_dir: Path, *, args: Sequence[str] = (), plugin: bool = False,
-                 env: dict[str, str] | None = None, log_name: str = "daemon.log") -> None:
+                 env: dict[str, str] | None = None, log_name: str = "daemon.log", sim: bool = True) -> None:
+        """`sim`: with ``--sim`` (False: real devices, such as the UR emulator on loopback)."""
         self.station = station
+        self.sim = sim
         self.data_dir = data_dir
         self.args = list(args)
         self.plugin = plugin
@@ -61,7 +63,8 @@ class DaemonProcess:
                 env.pop(inherited, None)   # a test runner under systemd must not leak these in
         if self.plugin:
             env["PYTHONPATH"] = os.pathsep.join(p for p in (str(PLUGIN), env.get("PYTHONPATH", "")) if p)
-        cmd = [sys.executable, "-m", "cell", "daemon", str(self.station), "--sim", "--port", "0", *self.args]
+        cmd = [sys.executable, "-m", "cell", "daemon", str(self.station), *(["--sim"] if self.sim else []),
+               "--port", "0", *self.args]
         log = self.log_path.open("ab")
         try:
             self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log, env=env)
