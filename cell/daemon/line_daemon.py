@@ -34,6 +34,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
+from cell.daemon.failing_ticks import FailingTicks
 from cell.daemon.line_status import LineSnapshot, station_part
 from cell.daemon.requests import BadRequest, RequestQueue
 from cell.daemon.served import ServedDaemon
@@ -82,6 +83,7 @@ class LineDaemon(ServedDaemon):
         self._line_digest = ""
         self.handoff: Any = None   # cell.line.handoff.Handoff of a cell with a next or an upstream cell
         self.snapshot: LineSnapshot | None = None
+        self.failing_ticks: FailingTicks | None = None
 
     def run(self) -> int:
         from cell.clock import WallClock
@@ -126,6 +128,8 @@ class LineDaemon(ServedDaemon):
             self.wall_origin = time.time() - clock.now()
             self.controller = LineController(line.stations, session.records, self._on_state, clock.now,
                                              sim_hooks=opts.sim, wall_origin=self.wall_origin)
+            # A tick that raises is reported and the line ticks on, as one station does (cell.daemon.failing_ticks).
+            self.failing_ticks = FailingTicks(self.controller.stations[0].controller._report_unexpected)
             self.output = config.output if config.output in line.stations else list(line.stations)[-1]
             self._watch(session.records)
             self._watch_status(self.controller)
@@ -168,8 +172,26 @@ class LineDaemon(ServedDaemon):
         return self.exit_code
 
     def _tick(self) -> None:
-        line, controller, loop = self.line, self.controller, self.loop
-        assert line is not None and controller is not None and loop is not None
+        controller, loop, failing = self.controller, self.loop, self.failing_ticks
+        assert controller is not None and loop is not None and failing is not None
+        if not failing.tick(self._tick_line):
+            self.exit_code = 1
+            loop.stop()
+            return
+        self._last_tick = time.monotonic()
+        if self.plant is not None:
+            failing.guarded("the plant interfaces", self.plant.after_tick)
+        if self._autostart is not None:
+            self._autostart_step(controller)
+        code = controller.exit_code()
+        if code is not None:
+            self.exit_code = code
+            loop.stop()
+
+    def _tick_line(self) -> None:
+        """One line tick: the requests, the shared world once, every station, the line's snapshot."""
+        line, controller = self.line, self.controller
+        assert line is not None and controller is not None
         try:
             for request in self.requests.drain():
                 controller.apply(request)
@@ -187,15 +209,6 @@ class LineDaemon(ServedDaemon):
             # Answered once the line's snapshot of this tick is out, as for one station: a client that
             # reads the status after the answer to its command sees what the command did.
             controller.answer_requests()
-        self._last_tick = time.monotonic()
-        if self.plant is not None:
-            self.plant.after_tick()
-        if self._autostart is not None:
-            self._autostart_step(controller)
-        code = controller.exit_code()
-        if code is not None:
-            self.exit_code = code
-            loop.stop()
 
     def _autostart_step(self, controller: LineController) -> None:
         state = controller.state_name()

@@ -26,6 +26,7 @@ from cell.daemon.acting_trees import read_acting_trees
 from cell.daemon.alarm_policy import read_alarm_policy
 from cell.daemon.controller import StationController
 from cell.daemon.counters import PartCounters
+from cell.daemon.failing_ticks import FailingTicks
 from cell.daemon.http_api import is_loopback
 from cell.daemon.last_frames import LastFrames
 from cell.daemon.oee import ProductionFigures, read_production_plan
@@ -48,7 +49,6 @@ from cell.station.config import load_station_config
 log = logging.getLogger("cell.daemon")
 S = PackMLState
 RELOAD_WAIT_S = 10.0
-MAX_FAILING_TICKS = 50
 
 
 @dataclass
@@ -88,7 +88,7 @@ class Daemon(ServedDaemon):
         self.url = ""
         self.started_wall = time.time()
         self._last_tick = time.monotonic()
-        self._failing_ticks = 0
+        self.failing_ticks: FailingTicks | None = None
         self._autostart: str | None = None
         self._reported = False   # the operator has been told what an earlier run left unfinished
         self.exit_code = 0
@@ -160,6 +160,7 @@ class Daemon(ServedDaemon):
                                                              sim_hooks=opts.sim,
                                                              connect_timeout_s=opts.connect_timeout_s,
                                                              modes=modes, production=production)
+            self.failing_ticks = FailingTicks(controller._report_unexpected)
             self.signal_names = read_signal_names(config, controller.io_roles)
             station.connect(opts.connect_timeout_s)
             session.add_station(config.name, station, tick_results=False)
@@ -214,23 +215,14 @@ class Daemon(ServedDaemon):
     def _tick(self) -> None:
         controller, loop, shutdown = self.controller, self.loop, self.shutdown
         assert controller is not None and loop is not None and shutdown is not None
-        try:
-            controller.tick()
-            self._failing_ticks = 0
-        except Exception as exc:
-            self._failing_ticks += 1
-            controller._report_unexpected("the tick", exc)
-            if self._failing_ticks >= MAX_FAILING_TICKS:
-                log.error("the tick failed %d times in a row: exiting, so the service manager restarts the "
-                          "daemon (it comes back in Stopped)", self._failing_ticks)
-                self.exit_code = 1
-                loop.stop()
-                return
+        failing = self.failing_ticks
+        assert failing is not None
+        if not failing.tick(controller.tick):
+            self.exit_code = 1
+            loop.stop()
+            return
         if self.plant is not None:
-            try:
-                self.plant.after_tick()
-            except Exception as exc:
-                controller._report_unexpected("the plant interfaces", exc)
+            failing.guarded("the plant interfaces", self.plant.after_tick)
         self._watch_api(controller.station.alarms, controller.station.events, "the station runs on")
         now = time.monotonic()
         self._last_tick = now
