@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cell.daemon.controller import RESUMING_COMMANDS, StationController
-from cell.daemon.recovery import StatePersistence, report_interrupted
+from cell.daemon.recovery import StatePersistence, close_at_exit, report_interrupted
 from cell.daemon.requests import BadRequest, Request
 from cell.daemon.shutdown import ShutdownSequence
 from cell.lifecycle import Command, CommandRefused, PackMLState, StateChange
@@ -236,12 +236,12 @@ class LineController:
         return max(code for code in codes if code is not None)
 
     def exit(self) -> list[str]:
-        """Every station's orderly exit; the parts they left unfinished."""
+        """Every station's orderly exit, as one station's (`close_at_exit`: each unfinished part
+        interrupted with its last known place, a part in a gripper in that gripper); the parts left."""
         open_parts: list[str] = []
         for one in self.stations:
             state = one.controller.lifecycle.state.name
-            one.station.close()
-            left = [p.id for p in one.persistence.records.interrupt_open()]
+            left = close_at_exit(one.station, one.persistence.records, one.controller.reconnector)
             one.persistence.save(state, clean_exit=True, open_parts=left)
             open_parts.extend(left)
         return open_parts

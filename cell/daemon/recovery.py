@@ -94,6 +94,18 @@ def interrupt_at_exit(records: PartRecords, in_hand: list[str]) -> list[PartReco
     return records.interrupt_open()
 
 
+def close_at_exit(station: Any, records: PartRecords, reconnector: Any = None) -> list[str]:
+    """Close a station's devices at an orderly exit, and mark this run's unfinished parts interrupted with
+    their last known place (`interrupt_at_exit`); the ids of those parts. What the station daemon and each
+    station of a line daemon do on the way out. A reconnect still running (`reconnector`) is ended first:
+    it must not race the close; the grippers are asked before the devices close."""
+    if reconnector is not None:
+        reconnector.close()
+    in_hand = parts_in_hand(station.devices)
+    station.close()
+    return [p.id for p in interrupt_at_exit(records, in_hand)]
+
+
 def report_interrupted(records: PartRecords, previous: dict[str, Any] | None, alarms: AlarmLog,
                        alarm_class: str) -> list[Alarm]:
     """One alarm per part an earlier run left unfinished, and one if that run did not shut down cleanly."""

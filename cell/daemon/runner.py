@@ -30,7 +30,7 @@ from cell.daemon.failing_ticks import FailingTicks
 from cell.daemon.http_api import is_loopback
 from cell.daemon.last_frames import LastFrames
 from cell.daemon.oee import ProductionFigures, read_production_plan
-from cell.daemon.recovery import StatePersistence, interrupt_at_exit, parts_in_hand, report_interrupted
+from cell.daemon.recovery import StatePersistence, close_at_exit, report_interrupted
 from cell.daemon.reload import ReloadWatcher
 from cell.daemon.requests import BadRequest
 from cell.daemon.served import ServedDaemon
@@ -283,11 +283,7 @@ class Daemon(ServedDaemon):
 
     def _close_station(self, station: Any, records: Any, persistence: StatePersistence) -> None:
         state = self.controller.lifecycle.state.name if self.controller is not None else S.Stopped.name
-        if self.controller is not None:
-            self.controller.reconnector.close()   # a reconnect still running must not race the close
-        in_hand = parts_in_hand(station.devices)   # asked before the devices close
-        station.close()
-        open_parts = [p.id for p in interrupt_at_exit(records, in_hand)]
+        open_parts = close_at_exit(station, records, self.controller.reconnector if self.controller else None)
         if not self._reported:
             # The start failed before the operator was told what an earlier run left unfinished (opening
             # the records marked those parts interrupted already): keep it all for the next start.
