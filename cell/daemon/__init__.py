@@ -16,10 +16,12 @@ The pieces, one idea each:
   (restarted when it dies); `service_loop`: an asyncio loop on its own thread; `runtime_file`: how ``cell
   ctl`` finds a running daemon; `logs`: the log lines of both processes;
 - `coming_to_rest`: Holding, Suspending and Stopping end only once every robot is at rest;
-- `reload`: hot reload of the station's files; `recovery`: what survives a crash; `shutdown`:
+- `reload`: hot reload of the station's files; `recovery`: what survives a crash and what an exit
+  records (both daemons); `shutdown`:
   signals and the Stop/Abort sequence; `systemd`: readiness and watchdog notifications;
 - `served`: what both daemons serve alike (the API's process, the versioned status); `station_parts`: a
-  station's alarms, counters and figures taken with its snapshot;
+  station's alarms, counters and figures taken with its snapshot; `failing_ticks`: a tick that raises
+  (reported, ticked on, exit 1 after 50 in a row), for both daemons;
 - `runner`: wires them together for one station, `line_daemon` (`line_controller`, `line_status`) for a
   line file's stations; `client`: what ``cell ctl`` speaks.
 
