@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cell.daemon.controller import RESUMING_COMMANDS, StationController
-from cell.daemon.recovery import StatePersistence, report_interrupted
+from cell.daemon.recovery import StatePersistence, close_at_exit, report_interrupted
 from cell.daemon.requests import BadRequest, Request
 from cell.daemon.shutdown import ShutdownSequence
 from cell.lifecycle import Command, CommandRefused, PackMLState, StateChange
@@ -53,9 +53,10 @@ class LineShutdown:
 class LineController:
     def __init__(self, stations: dict[str, Station], records: dict[str, PartRecords],
                  on_state: Callable[[StateChange], None], now: Callable[[], float], *,
-                 wall_origin: float | None = None) -> None:
-        """`wall_origin`: the epoch time of station time 0, for each station's shifts and OEE (the
-        daemon's; None: no production figures)."""
+                 sim_hooks: bool = False, wall_origin: float | None = None) -> None:
+        """`sim_hooks`: the simulators' test hooks and fault injection are on (``--sim`` and line
+        scenarios; as for one station, never on real devices). `wall_origin`: the epoch time of station
+        time 0, for each station's shifts and OEE (the daemon's; None: no production figures)."""
         from cell.daemon.acting_trees import read_acting_trees
         from cell.daemon.alarm_policy import read_alarm_policy
         from cell.daemon.oee import ProductionFigures, read_production_plan
@@ -70,7 +71,7 @@ class LineController:
             production = (ProductionFigures(read_production_plan(config), wall_origin, now())
                           if wall_origin is not None else None)
             controller = StationController(station, acting_ids=read_acting_trees(config, load_document(
-                config.tree_path)), policy=read_alarm_policy(config), sim_hooks=True, production=production,
+                config.tree_path)), policy=read_alarm_policy(config), sim_hooks=sim_hooks, production=production,
                 log_name=key)
             persistence = StatePersistence(records[key])
             settings = read_daemon_settings(config)
@@ -235,12 +236,12 @@ class LineController:
         return max(code for code in codes if code is not None)
 
     def exit(self) -> list[str]:
-        """Every station's orderly exit; the parts they left unfinished."""
+        """Every station's orderly exit, as one station's (`close_at_exit`: each unfinished part
+        interrupted with its last known place, a part in a gripper in that gripper); the parts left."""
         open_parts: list[str] = []
         for one in self.stations:
             state = one.controller.lifecycle.state.name
-            one.station.close()
-            left = [p.id for p in one.persistence.records.interrupt_open()]
+            left = close_at_exit(one.station, one.persistence.records, one.controller.reconnector)
             one.persistence.save(state, clean_exit=True, open_parts=left)
             open_parts.extend(left)
         return open_parts
