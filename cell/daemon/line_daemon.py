@@ -416,6 +416,8 @@ class LineDaemon(ServedDaemon):
         reply: dict[str, Any] = {"line": self.line_name, "stations": answers,
                                  "restart_needed": self._line_restart_needed(),
                                  "checked": all(a["checked"] for a in answers.values())}
+        if self.bodies is not None:
+            self.bodies.stale()   # the line file's state is read when a body is built, not in the snapshot
         if len(chosen) == 1:   # one station's reload status, in the single station's shape
             line_restart = reply["restart_needed"]
             reply.update({**answers[chosen[0].key], "station": chosen[0].key})

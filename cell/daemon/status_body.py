@@ -68,6 +68,12 @@ class StatusBodies:
         self._current: tuple[Any, float, StatusBody] | None = None
         self.builds = 0   # how many bodies were encoded (the tests read it)
 
+    def stale(self) -> None:
+        """The next read builds a new body: something the snapshot does not carry changed (a reload
+        check that found the line file changed)."""
+        with self._lock:
+            self._current = None
+
     def get(self) -> StatusBody:
         with self._lock:   # concurrent readers wait for one build rather than each building
             snapshot = self._snapshot()
