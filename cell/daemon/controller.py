@@ -35,7 +35,6 @@ import time
 import traceback
 from collections import deque
 from collections.abc import Callable
-from concurrent.futures import Future
 from typing import TYPE_CHECKING, Any
 
 from cell.alarms import Alarm, Event
@@ -47,7 +46,7 @@ from cell.daemon.health import DeviceHealth, HealthChange
 from cell.daemon.logs import station_log
 from cell.daemon.oee import NOT_STARTED, ProductionFigures
 from cell.daemon.reconnect import LINK_CODES, Reconnector
-from cell.daemon.requests import BadRequest, NotFound, Request, RequestQueue
+from cell.daemon.requests import Answers, BadRequest, NotFound, Request, RequestQueue
 from cell.daemon.tree_view import tree_live, tree_shape
 from cell.daemon.unit_modes import ModeCommands
 from cell.errors import CellError
@@ -114,7 +113,7 @@ class StationController:
         self.reload: ReloadWatcher | None = None
         self._alarm_lock = threading.Lock()
         self._pending: list[Alarm] = []
-        self._answers: list[tuple[Future[Any], Any, BaseException | None]] = []
+        self._answers = Answers()
         self._this_tick: list[Alarm] = []
         self._last_warning: Event | None = None
         self._reported_errors: set[str] = set()
@@ -158,12 +157,7 @@ class StationController:
             self._answer_requests()
 
     def _answer_requests(self) -> None:
-        answers, self._answers = self._answers, []
-        for reply, result, error in answers:
-            if error is not None:
-                reply.set_exception(error)
-            else:
-                reply.set_result(result)
+        self._answers.send()
 
     def guard_tick_listeners(self) -> None:
         """Wrap the station's tick listeners (the recorder) so one that raises is an alarm, not a halt."""
@@ -456,11 +450,9 @@ class StationController:
         except Exception as exc:
             if not isinstance(exc, CellError):
                 self._report_unexpected(f"request {request.kind}", exc)
-            if request.reply is not None:
-                self._answers.append((request.reply, None, exc))
+            self._answers.hold(request, error=exc)
             return
-        if request.reply is not None:
-            self._answers.append((request.reply, result, None))
+        self._answers.hold(request, result)
 
     def _apply_new_version(self) -> None:
         if self.reload is None or self.lifecycle.state not in RESTING_STATES:

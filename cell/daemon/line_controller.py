@@ -15,13 +15,12 @@ files is installed when that station rests, whatever the others do.
 from __future__ import annotations
 
 from collections.abc import Callable
-from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import Any
 
 from cell.daemon.controller import RESUMING_COMMANDS, StationController
 from cell.daemon.recovery import StatePersistence, close_at_exit, report_interrupted
-from cell.daemon.requests import BadRequest, Request
+from cell.daemon.requests import Answers, BadRequest, Request
 from cell.daemon.shutdown import ShutdownSequence
 from cell.lifecycle import Command, CommandRefused, PackMLState, StateChange
 from cell.records import PartRecords
@@ -79,7 +78,7 @@ class LineController:
                                         abort_timeout_s=settings.abort_timeout_s, log_name=key)
             self.stations.append(StationUnderLifecycle(key, station, controller, persistence, shutdown))
         self.shutdown = LineShutdown(self.stations)
-        self._answers: list[tuple[Future[Any], Any, BaseException | None]] = []
+        self._answers = Answers()
         self._state: PackMLState | None = S.Stopped
         for one in self.stations:
             one.controller.guard_tick_listeners()
@@ -196,19 +195,12 @@ class LineController:
             else:
                 raise BadRequest(f"a line does not take {request.kind!r} requests")
         except Exception as exc:
-            if request.reply is not None:
-                self._answers.append((request.reply, None, exc))
+            self._answers.hold(request, error=exc)
             return
-        if request.reply is not None:
-            self._answers.append((request.reply, result, None))
+        self._answers.hold(request, result)
 
     def answer_requests(self) -> None:
-        answers, self._answers = self._answers, []
-        for reply, result, error in answers:
-            if error is not None:
-                reply.set_exception(error)
-            else:
-                reply.set_result(result)
+        self._answers.send()
 
     def acknowledge_id(self, alarm_id: Any, origin: str, station: str | None = None) -> dict[str, Any]:
         """Acknowledge alarm `alarm_id` of any station (ids are per station: every match), or all (None);

@@ -78,3 +78,23 @@ class RequestQueue:
                 continue
             taken.append(request)
         return taken
+
+
+class Answers:
+    """Replies held back until the tick's snapshot is out, then sent together (`send`): a client that
+    reads the status after the answer to its command sees what the command did."""
+
+    def __init__(self) -> None:
+        self._held: list[tuple[Future[Any], Any, BaseException | None]] = []
+
+    def hold(self, request: Request, result: Any = None, error: BaseException | None = None) -> None:
+        if request.reply is not None:
+            self._held.append((request.reply, result, error))
+
+    def send(self) -> None:
+        held, self._held = self._held, []
+        for reply, result, error in held:
+            if error is not None:
+                reply.set_exception(error)
+            else:
+                reply.set_result(result)
