@@ -5,12 +5,19 @@ Starts ``cell daemon qc_station --sim --port 0 --autostart`` (a private data dir
 bench/daemon_under_test.py), waits for Execute, then runs three phases of --phase-s seconds each:
 
 - quiet: nobody but this script's one status read at the end of the phase;
-- load: --clients clients (asyncio + aiohttp, spread over --workers processes), each on a new connection
-  per request as ``cell ctl`` makes them, reading ``GET /api/status`` every --interval seconds (0: back
+- load: --clients clients (spread over --workers processes), each on a new connection per request as
+  ``cell ctl`` makes them, reading ``GET /api/status`` every --interval seconds (0: back
   to back), all starting at the same moment, every request bounded by --timeout (15 s, ``cell ctl``'s),
   sending --accept-encoding (by default what aiohttp and browsers send: the daemon answers gzip);
 - load_elsewhere: the same load against a bare aiohttp server in another process (a control: what the
   machine's extra load alone does to the daemon's ticks, with no request reaching the daemon).
+
+The clients (--client): ``raw`` (default), asyncio streams writing one fixed GET and reading the answer by
+its Content-Length (bench/raw_status_client.py says why), or ``aiohttp``, the old generator (aiohttp's
+client), kept for comparison; ``raw,aiohttp`` runs both in turn in one run (a second client's phases are
+named load:aiohttp and load_elsewhere:aiohttp). Either way an answer other than a complete 200 counts as
+an error, and each load phase prints the generator's own CPU seconds (load_generator_cpu_s: its processes'
+whole lives; ..._in_window: while the clients ran; ..._ms_per_request) and, elsewhere, the bare server's.
 
 It also prints the CPU time of the daemon (the tick thread's process) and of its control API process in
 each phase. For the load phase it prints request latency p50/p99/max, timeouts, errors and requests per second; for
@@ -27,6 +34,7 @@ for clients on another machine; the JSON says what was used ("load_generator").
     python bench/daemon_load.py --json [--station qc_station | trees/line.toml] [--clients 200]
                                 [--workers 4] [--phase-s 62] [--interval 0.5]
                                 [--load-nice 0] [--load-cpus 0,1] [--accept-encoding "gzip, deflate"]
+                                [--client raw | aiohttp | raw,aiohttp]
 """
 
 from __future__ import annotations
@@ -43,9 +51,11 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 import aiohttp
 import numpy as np
+import raw_status_client
 from daemon_under_test import BenchDaemon
 
 
@@ -86,33 +96,62 @@ def tick_figures(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any
 
 
 async def load(url: str, clients: int, start_wall: float, seconds: float, interval_s: float,
-               timeout_s: float, accept_encoding: str) -> dict[str, Any]:
-    """One load process: `clients` clients from `start_wall` (time.time()) for `seconds`; raw results."""
+               timeout_s: float, accept_encoding: str, client_kind: str = "raw") -> dict[str, Any]:
+    """One load process: `clients` clients from `start_wall` (time.time()) for `seconds`; raw results.
+
+    Each client makes at least one request; an answer other than 200, a short or undecodable one counts
+    as an error (its status is still counted), never as a latency. "cpu_s_in_window": this process's CPU
+    time over the clients' run, "cpu_s": over its whole life (interpreter start and imports included).
+    """
     latencies: list[float] = []
     timeouts = errors = 0
     received = 0
-    headers = {"Accept-Encoding": accept_encoding}
     statuses: dict[int, int] = {}
-    limit = aiohttp.ClientTimeout(total=timeout_s)
     loop = asyncio.get_running_loop()
     await asyncio.sleep(max(0.0, start_wall - time.time()))   # every process starts at the same moment
+    cpu_at_start = time.process_time()
     end_at = loop.time() + seconds
+    parts = urlsplit(url)
+    host, port = parts.hostname or "127.0.0.1", parts.port or 80
+    path = parts.path.rstrip("/") + "/api/status"
 
-    async def client(session: aiohttp.ClientSession) -> None:
+    if client_kind == "raw":
+        request = raw_status_client.get_request(host, port, path, accept_encoding)
+
+        async def fetch() -> tuple[int, int]:
+            answer = await raw_status_client.get(host, port, request, timeout_s)
+            return answer.status, answer.wire_bytes
+    else:
+        headers = {"Accept-Encoding": accept_encoding}
+        limit = aiohttp.ClientTimeout(total=timeout_s)
+        # force_close: a new connection per request, as `cell ctl` (urllib) makes them.
+        session = aiohttp.ClientSession(connector=aiohttp.TCPConnector(force_close=True, limit=0),
+                                        auto_decompress=True)
+
+        async def fetch() -> tuple[int, int]:
+            async with session.get(f"http://{host}:{port}{path}", timeout=limit, headers=headers) as response:
+                await response.read()
+                return response.status, response.content_length or 0   # bytes on the wire (compressed or not)
+
+    async def client() -> None:
         nonlocal timeouts, errors, received
         next_at = loop.time()
-        while loop.time() < end_at:
+        while True:
             t0 = time.perf_counter()
             try:
-                async with session.get(url + "api/status", timeout=limit, headers=headers) as response:
-                    await response.read()
-                    received += response.content_length or 0   # the bytes on the wire (compressed or not)
-                    statuses[response.status] = statuses.get(response.status, 0) + 1
-                latencies.append(time.perf_counter() - t0)
+                status, wire_bytes = await fetch()
+                statuses[status] = statuses.get(status, 0) + 1
+                if status == 200:
+                    received += wire_bytes
+                    latencies.append(time.perf_counter() - t0)
+                else:
+                    errors += 1
             except TimeoutError:
                 timeouts += 1
-            except aiohttp.ClientError:
+            except (aiohttp.ClientError, raw_status_client.WrongAnswer, OSError):
                 errors += 1
+            if loop.time() >= end_at:
+                return
             next_at += interval_s
             delay = next_at - loop.time()
             if delay > 0:
@@ -120,12 +159,15 @@ async def load(url: str, clients: int, start_wall: float, seconds: float, interv
             else:
                 next_at = loop.time()
 
-    # force_close: a new connection per request, as `cell ctl` (urllib) makes them.
-    connector = aiohttp.TCPConnector(force_close=True, limit=0)
-    async with aiohttp.ClientSession(connector=connector, auto_decompress=True) as session:
-        await asyncio.gather(*(client(session) for _ in range(clients)))
+    try:
+        await asyncio.gather(*(client() for _ in range(clients)))
+    finally:
+        if client_kind != "raw":
+            await session.close()
+    cpu_in_window = time.process_time() - cpu_at_start
+    own = resource.getrusage(resource.RUSAGE_SELF)
     return {"latencies": latencies, "timeouts": timeouts, "errors": errors, "statuses": statuses,
-            "received": received}
+            "received": received, "cpu_s_in_window": cpu_in_window, "cpu_s": own.ru_utime + own.ru_stime}
 
 
 def _load_process(job: tuple[tuple[Any, ...], int, list[int] | None]) -> dict[str, Any]:
@@ -137,13 +179,15 @@ def _load_process(job: tuple[tuple[Any, ...], int, list[int] | None]) -> dict[st
     return asyncio.run(load(*args))
 
 
-def run_load(url: str, args: argparse.Namespace) -> dict[str, Any]:
-    """`--clients` clients spread over `--workers` processes (one Python thread cannot make 400 requests
-    a second on a busy machine: the load generator would measure itself)."""
+def run_load(url: str, args: argparse.Namespace, client_kind: str) -> dict[str, Any]:
+    """`--clients` clients of kind `client_kind` spread over `--workers` processes (one Python thread cannot
+    make 400 requests a second on a busy machine: the load generator would measure itself). The figures
+    include the generator's own CPU time, its footprint on the cores it shares with the daemon."""
     clients, workers, seconds, interval_s = args.clients, args.workers, args.phase_s, args.interval
     start_wall = time.time() + 1.0
     shares = [clients // workers + (1 if i < clients % workers else 0) for i in range(workers)]
-    jobs = [((url, n, start_wall, seconds, interval_s, args.timeout, args.accept_encoding), args.load_nice,
+    jobs = [((url, n, start_wall, seconds, interval_s, args.timeout, args.accept_encoding, client_kind),
+             args.load_nice,
              args.load_cpus) for n in shares if n]
     with ProcessPoolExecutor(len(jobs), mp_context=multiprocessing.get_context("spawn")) as pool:
         parts = list(pool.map(_load_process, jobs))
@@ -157,12 +201,17 @@ def run_load(url: str, args: argparse.Namespace) -> dict[str, Any]:
     def pct(q: float) -> float | None:
         return round(float(np.percentile(ms, q)), 2) if len(ms) else None
 
-    return {"clients": clients, "load_processes": len(jobs), "interval_s": interval_s, "requests": len(latencies),
+    in_window = sum(p["cpu_s_in_window"] for p in parts)
+    return {"client": client_kind, "clients": clients, "load_processes": len(jobs), "interval_s": interval_s,
+            "requests": len(latencies),
             "timeouts": sum(p["timeouts"] for p in parts), "errors": sum(p["errors"] for p in parts),
             "http_status": {str(k): v for k, v in sorted(statuses.items())},
             "requests_per_s": round(len(latencies) / seconds, 1),
             "bytes_per_response": round(sum(p["received"] for p in parts) / len(latencies)) if latencies else None,
-            "latency_ms": {"p50": pct(50), "p99": pct(99), "max": round(float(ms.max()), 2) if len(ms) else None}}
+            "latency_ms": {"p50": pct(50), "p99": pct(99), "max": round(float(ms.max()), 2) if len(ms) else None},
+            "load_generator_cpu_s": round(sum(p["cpu_s"] for p in parts), 2),
+            "load_generator_cpu_s_in_window": round(in_window, 2),
+            "load_generator_cpu_ms_per_request": round(1000.0 * in_window / len(latencies), 3) if latencies else None}
 
 
 def _stand_in_server(body: bytes, ports: Any, stop: Any) -> None:
@@ -196,7 +245,7 @@ def _stand_in_server(body: bytes, ports: Any, stop: Any) -> None:
     asyncio.run(serve())
 
 
-def load_elsewhere(body: bytes, args: argparse.Namespace) -> dict[str, Any]:
+def load_elsewhere(body: bytes, args: argparse.Namespace, client_kind: str) -> dict[str, Any]:
     """The same load against a stand-in server in another process: what the machine's extra load alone
     does to the daemon's ticks, as a control for the load phase."""
     context = multiprocessing.get_context("spawn")
@@ -205,12 +254,41 @@ def load_elsewhere(body: bytes, args: argparse.Namespace) -> dict[str, Any]:
     server.start()
     try:
         port = ports.get(timeout=60)
-        return run_load(f"http://127.0.0.1:{port}/", args)
+        figures = run_load(f"http://127.0.0.1:{port}/", args, client_kind)
+        figures["stand_in_server_cpu_s"] = round(cpu_seconds(server.pid), 2) if server.pid else None
+        return figures
     finally:
         stop.set()
         server.join(timeout=30)
         if server.is_alive():
             server.kill()
+
+
+CLIENTS = ("raw", "aiohttp")
+
+
+def phase_plan(kinds: list[str]) -> list[tuple[str, str]]:
+    """(phase name, client) in run order: quiet, then load and load_elsewhere for each client; the first
+    client's phases keep their plain names, a second's are suffixed with it (load:aiohttp)."""
+    plan = [("quiet", "")]
+    for i, kind in enumerate(kinds):
+        suffix = f":{kind}" if i else ""
+        plan += [(f"load{suffix}", kind), (f"load_elsewhere{suffix}", kind)]
+    return plan
+
+
+def client_summary(phases: dict[str, Any], kind: str, first: bool) -> dict[str, Any]:
+    """One client's figures side by side: the daemon's answers, the generator's CPU, the ticks."""
+    suffix = "" if first else f":{kind}"
+    loaded, elsewhere = phases[f"load{suffix}"], phases[f"load_elsewhere{suffix}"]
+    return {"status_p50_ms": loaded["latency_ms"]["p50"], "status_p99_ms": loaded["latency_ms"]["p99"],
+            "timeouts": loaded["timeouts"], "errors": loaded["errors"], "requests_per_s": loaded["requests_per_s"],
+            "elsewhere_p99_ms": elsewhere["latency_ms"]["p99"], "elsewhere_timeouts": elsewhere["timeouts"],
+            "load_generator_cpu_s": loaded["load_generator_cpu_s"],
+            "load_generator_cpu_s_elsewhere": elsewhere["load_generator_cpu_s"],
+            "load_generator_cpu_ms_per_request": loaded["load_generator_cpu_ms_per_request"],
+            "tick_lateness_p99_ms": loaded["ticks"]["lateness_ms_last_60s"]["p99"],
+            "tick_lateness_p99_ms_elsewhere": elsewhere["ticks"]["lateness_ms_last_60s"]["p99"]}
 
 
 def main() -> int:
@@ -228,6 +306,9 @@ def main() -> int:
     parser.add_argument("--load-nice", type=int, default=0, help="nice increment of the load processes (0..19)")
     parser.add_argument("--load-cpus", type=lambda text: [int(c) for c in text.split(",")], default=None,
                         help="CPUs the load processes may run on, e.g. 1 (default: any)")
+    parser.add_argument("--client", default="raw", type=lambda text: text.split(","),
+                        help="the load client: raw (asyncio streams, bench/raw_status_client.py), aiohttp (the "
+                        "old generator), or both in turn in one run: raw,aiohttp")
     parser.add_argument("--accept-encoding", default="gzip, deflate",
                         help='what the clients accept ("identity": uncompressed, as `cell ctl` reads)')
     args = parser.parse_args()
@@ -236,11 +317,14 @@ def main() -> int:
         parser.error("--clients 1..1000, --phase-s 1..600, --interval >= 0, --workers 1..16")
     if not 0 <= args.load_nice <= 19:
         parser.error("--load-nice 0..19")
+    if not args.client or any(kind not in CLIENTS for kind in args.client) or len(set(args.client)) < len(args.client):
+        parser.error(f"--client: one or more of {', '.join(CLIENTS)}, each once, comma-separated")
     result: dict[str, Any] = {"benchmark": "daemon_load", "station": args.station, "cpus": os.cpu_count(),
                               "load_average_before": [round(x, 2) for x in os.getloadavg()],
                               "load_generator": {"processes": args.workers, "nice": args.load_nice,
                                                  "cpus": args.load_cpus or sorted(os.sched_getaffinity(0)),
                                                  "accept_encoding": args.accept_encoding,
+                                                 "client": args.client,
                                                  "same_machine": True, "loopback": True}}
     with tempfile.TemporaryDirectory(prefix="cell-daemon-load-") as tmp:
         daemon = BenchDaemon(args.station, Path(tmp), ["--autostart", "--seed", str(args.seed)])
@@ -248,27 +332,23 @@ def main() -> int:
             daemon.wait_state("Execute", 120.0)
             result["url"] = daemon.url
             phases: dict[str, Any] = {}
-            for name in ("quiet", "load", "load_elsewhere"):
+            for name, kind in phase_plan(args.client):
                 overflows = listen_overflows()
                 before = daemon.status()
                 cpu_before = cpu_seconds(daemon.proc.pid)
                 http_before = sum(cpu_seconds(c) for c in children(daemon.proc.pid))
-                own_before = resource.getrusage(resource.RUSAGE_CHILDREN)
-                if name == "load":
-                    phases[name] = run_load(daemon.url, args)
-                elif name == "load_elsewhere":
-                    phases[name] = load_elsewhere(json.dumps(before).encode(), args)
+                if name.startswith("load_elsewhere"):
+                    phases[name] = load_elsewhere(json.dumps(before).encode(), args, kind)
+                elif name.startswith("load"):
+                    phases[name] = run_load(daemon.url, args, kind)
                 else:
                     time.sleep(args.phase_s)
-                    phases[name] = {}
+                    phases[name] = {"load_generator_cpu_s": 0.0}
                 after = daemon.status()
                 phases[name]["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
                 phases[name]["daemon_cpu_s"] = round(cpu_seconds(daemon.proc.pid) - cpu_before, 2)
                 phases[name]["http_process_cpu_s"] = round(
                     sum(cpu_seconds(c) for c in children(daemon.proc.pid)) - http_before, 2)
-                own = resource.getrusage(resource.RUSAGE_CHILDREN)   # the load processes, once they ended
-                phases[name]["load_generator_cpu_s"] = round(own.ru_utime + own.ru_stime - own_before.ru_utime
-                                                             - own_before.ru_stime, 2)
                 phases[name]["ticks"] = tick_figures(before, after)
                 phases[name]["state_after"] = after["state"]
                 grown = listen_overflows()
@@ -284,9 +364,11 @@ def main() -> int:
     result["summary"] = {
         "status_p50_ms": loaded["latency_ms"]["p50"], "status_p99_ms": loaded["latency_ms"]["p99"],
         "timeouts": loaded["timeouts"], "listen_overflows": loaded["listen_overflows"],
-        "requests_per_s": loaded["requests_per_s"],
+        "requests_per_s": loaded["requests_per_s"], "client": loaded["client"],
+        "load_generator_cpu_s": loaded["load_generator_cpu_s"],
         "tick_lateness_p99_ms": {name: phase["ticks"]["lateness_ms_last_60s"]["p99"] for name, phase in phases.items()},
-        "ticks_skipped": {name: phase["ticks"]["skipped"] for name, phase in phases.items()}}
+        "ticks_skipped": {name: phase["ticks"]["skipped"] for name, phase in phases.items()},
+        "by_client": {kind: client_summary(phases, kind, i == 0) for i, kind in enumerate(args.client)}}
     if args.json:
         print(json.dumps(result))
     else:
