@@ -18,7 +18,6 @@ an error), and the body's encoding (gzip and deflate are decoded; gzip's CRC and
 from __future__ import annotations
 
 import asyncio
-import gzip
 import zlib
 from dataclasses import dataclass
 
@@ -73,7 +72,9 @@ def decode_body(wire: bytes, encoding: str) -> bytes:
     name = encoding.strip().lower()
     try:
         if name in ("gzip", "x-gzip"):
-            return gzip.decompress(wire)
+            # wbits 16 + 15: one gzip member, header, CRC-32 and length checked (zlib's C code; faster than
+            # the gzip module's reader, which matters at 400 answers a second on the daemon's cores)
+            return zlib.decompress(wire, 16 + zlib.MAX_WBITS)
         if name == "deflate":
             return zlib.decompress(wire)
     except (OSError, EOFError, zlib.error) as error:
