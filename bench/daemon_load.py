@@ -53,10 +53,11 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
-import aiohttp
-import numpy as np
 import raw_status_client
 from daemon_under_test import BenchDaemon
+
+# numpy and aiohttp are imported where they are used: each load process (spawned) imports this module, and
+# a raw client's process should not spend its CPU, on the daemon's cores, importing what it never calls.
 
 
 def listen_overflows() -> int | None:
@@ -115,6 +116,7 @@ async def load(url: str, clients: int, start_wall: float, seconds: float, interv
     host, port = parts.hostname or "127.0.0.1", parts.port or 80
     path = parts.path.rstrip("/") + "/api/status"
 
+    wrong: tuple[type[Exception], ...] = (raw_status_client.WrongAnswer, OSError)
     if client_kind == "raw":
         request = raw_status_client.get_request(host, port, path, accept_encoding)
 
@@ -122,6 +124,9 @@ async def load(url: str, clients: int, start_wall: float, seconds: float, interv
             answer = await raw_status_client.get(host, port, request, timeout_s)
             return answer.status, answer.wire_bytes
     else:
+        import aiohttp
+
+        wrong += (aiohttp.ClientError,)
         headers = {"Accept-Encoding": accept_encoding}
         limit = aiohttp.ClientTimeout(total=timeout_s)
         # force_close: a new connection per request, as `cell ctl` (urllib) makes them.
@@ -148,7 +153,7 @@ async def load(url: str, clients: int, start_wall: float, seconds: float, interv
                     errors += 1
             except TimeoutError:
                 timeouts += 1
-            except (aiohttp.ClientError, raw_status_client.WrongAnswer, OSError):
+            except wrong:
                 errors += 1
             if loop.time() >= end_at:
                 return
@@ -196,6 +201,8 @@ def run_load(url: str, args: argparse.Namespace, client_kind: str) -> dict[str, 
     for part in parts:
         for code, n in part["statuses"].items():
             statuses[code] = statuses.get(code, 0) + n
+    import numpy as np
+
     ms = np.array(latencies) * 1000.0
 
     def pct(q: float) -> float | None:
