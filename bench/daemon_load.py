@@ -7,7 +7,9 @@ bench/daemon_under_test.py), waits for Execute, then runs three phases of --phas
 - quiet: nobody but this script's one status read at the end of the phase;
 - load: --clients clients (spread over --workers processes), each on a new connection per request as
   ``cell ctl`` makes them, reading ``GET /api/status`` every --interval seconds (0: back
-  to back), all starting at the same moment, every request bounded by --timeout (15 s, ``cell ctl``'s),
+  to back), all starting at the same moment (--start together, a burst of --clients requests every
+  interval) or their first requests spread evenly over one interval (--start spread, as independent
+  clients' would arrive), every request bounded by --timeout (15 s, ``cell ctl``'s),
   sending --accept-encoding (by default what aiohttp and browsers send: the daemon answers gzip);
 - load_elsewhere: the same load against a bare aiohttp server in another process (a control: what the
   machine's extra load alone does to the daemon's ticks, with no request reaching the daemon).
@@ -32,7 +34,7 @@ The load processes share the daemon's cores (there is no other machine, and the 
 for clients on another machine; the JSON says what was used ("load_generator").
 
     python bench/daemon_load.py --json [--station qc_station | trees/line.toml] [--clients 200]
-                                [--workers 4] [--phase-s 62] [--interval 0.5]
+                                [--workers 0] [--phase-s 62] [--interval 0.5] [--start together|spread]
                                 [--load-nice 0] [--load-cpus 0,1] [--accept-encoding "gzip, deflate"]
                                 [--client raw | aiohttp | raw,aiohttp]
 """
@@ -97,8 +99,10 @@ def tick_figures(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any
 
 
 async def load(url: str, clients: int, start_wall: float, seconds: float, interval_s: float,
-               timeout_s: float, accept_encoding: str, client_kind: str = "raw") -> dict[str, Any]:
+               timeout_s: float, accept_encoding: str, client_kind: str = "raw",
+               first_delays: tuple[float, ...] = ()) -> dict[str, Any]:
     """One load process: `clients` clients from `start_wall` (time.time()) for `seconds`; raw results.
+    Client i makes its first request `first_delays[i]` seconds after the start (default: at the start).
 
     Each client makes at least one request; an answer other than 200, a short or undecodable one counts
     as an error (its status is still counted), never as a latency. "cpu_s_in_window": this process's CPU
@@ -138,8 +142,10 @@ async def load(url: str, clients: int, start_wall: float, seconds: float, interv
                 await response.read()
                 return response.status, response.content_length or 0   # bytes on the wire (compressed or not)
 
-    async def client() -> None:
+    async def client(first_delay: float) -> None:
         nonlocal timeouts, errors, received
+        if first_delay > 0:
+            await asyncio.sleep(first_delay)
         next_at = loop.time()
         while True:
             t0 = time.perf_counter()
@@ -165,7 +171,8 @@ async def load(url: str, clients: int, start_wall: float, seconds: float, interv
                 next_at = loop.time()
 
     try:
-        await asyncio.gather(*(client() for _ in range(clients)))
+        delays = list(first_delays) + [0.0] * (clients - len(first_delays))
+        await asyncio.gather(*(client(delays[i]) for i in range(clients)))
     finally:
         if client_kind != "raw":
             await session.close()
@@ -184,16 +191,40 @@ def _load_process(job: tuple[tuple[Any, ...], int, list[int] | None]) -> dict[st
     return asyncio.run(load(*args))
 
 
+DEFAULT_WORKERS = {"raw": 1, "aiohttp": 4}   # one raw process keeps 400 requests/s on schedule on a busy
+# 2-core machine and spends the least CPU (one event loop batches the most events per wakeup); aiohttp's
+# client needs four (one falls behind)
+
+
+def workers_for(workers: int, client_kind: str) -> int:
+    """--workers, or (0) the client's default."""
+    return workers or DEFAULT_WORKERS[client_kind]
+
+
+def first_delays(start: str, worker: int, n: int, workers: int, clients: int, interval_s: float) -> tuple[float, ...]:
+    """When each of worker `worker`'s `n` clients first asks, after the start.
+
+    spread: client k of all (worker w's j-th is k = w + j * workers) asks k / clients of an interval after
+    the start, so the requests arrive evenly, as independent clients' would; together: all at the start,
+    and so every interval a burst of `clients` requests (each waits behind the others).
+    """
+    if start != "spread":
+        return ()
+    return tuple((worker + j * workers) / clients * interval_s for j in range(n))
+
+
 def run_load(url: str, args: argparse.Namespace, client_kind: str) -> dict[str, Any]:
-    """`--clients` clients of kind `client_kind` spread over `--workers` processes (one Python thread cannot
-    make 400 requests a second on a busy machine: the load generator would measure itself). The figures
-    include the generator's own CPU time, its footprint on the cores it shares with the daemon."""
-    clients, workers, seconds, interval_s = args.clients, args.workers, args.phase_s, args.interval
+    """`--clients` clients of kind `client_kind` spread over `--workers` processes (one Python thread of
+    aiohttp's client cannot make 400 requests a second on a busy machine: the generator would measure
+    itself). The figures include the generator's own CPU time, its footprint on the cores it shares with
+    the daemon."""
+    clients, seconds, interval_s = args.clients, args.phase_s, args.interval
     start_wall = time.time() + 1.0
+    workers = workers_for(args.workers, client_kind)
     shares = [clients // workers + (1 if i < clients % workers else 0) for i in range(workers)]
-    jobs = [((url, n, start_wall, seconds, interval_s, args.timeout, args.accept_encoding, client_kind),
-             args.load_nice,
-             args.load_cpus) for n in shares if n]
+    jobs = [((url, n, start_wall, seconds, interval_s, args.timeout, args.accept_encoding, client_kind,
+              first_delays(args.start, w, n, workers, clients, interval_s)), args.load_nice, args.load_cpus)
+            for w, n in enumerate(shares) if n]
     with ProcessPoolExecutor(len(jobs), mp_context=multiprocessing.get_context("spawn")) as pool:
         parts = list(pool.map(_load_process, jobs))
     latencies = [x for part in parts for x in part["latencies"]]
@@ -305,7 +336,8 @@ def main() -> int:
     parser.add_argument("--phase-s", type=float, default=62.0, help="length of each phase (>= 60 s: the "
                                                                      "daemon's lateness window)")
     parser.add_argument("--interval", type=float, default=0.5, help="seconds between one client's requests")
-    parser.add_argument("--workers", type=int, default=4, help="load-generating processes")
+    parser.add_argument("--workers", type=int, default=0, help="load-generating processes (default: "
+                        + ", ".join(f"{n} for {kind}" for kind, n in DEFAULT_WORKERS.items()) + ")")
     parser.add_argument("--timeout", type=float, default=15.0, help="one request's limit")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--station", default="qc_station", help="the station or line file the daemon runs "
@@ -316,22 +348,28 @@ def main() -> int:
     parser.add_argument("--client", default="raw", type=lambda text: text.split(","),
                         help="the load client: raw (asyncio streams, bench/raw_status_client.py), aiohttp (the "
                         "old generator), or both in turn in one run: raw,aiohttp")
+    parser.add_argument("--start", choices=("together", "spread"), default="together",
+                        help="together: every client asks at the same moment, each interval (bursts); "
+                        "spread: the clients' first requests spread evenly over one interval")
     parser.add_argument("--accept-encoding", default="gzip, deflate",
                         help='what the clients accept ("identity": uncompressed, as `cell ctl` reads)')
     args = parser.parse_args()
     if not (1 <= args.clients <= 1000 and 1.0 <= args.phase_s <= 600.0 and args.interval >= 0.0
-            and 1 <= args.workers <= 16):
-        parser.error("--clients 1..1000, --phase-s 1..600, --interval >= 0, --workers 1..16")
+            and 0 <= args.workers <= 16):
+        parser.error("--clients 1..1000, --phase-s 1..600, --interval >= 0, --workers 0..16")
     if not 0 <= args.load_nice <= 19:
         parser.error("--load-nice 0..19")
     if not args.client or any(kind not in CLIENTS for kind in args.client) or len(set(args.client)) < len(args.client):
         parser.error(f"--client: one or more of {', '.join(CLIENTS)}, each once, comma-separated")
     result: dict[str, Any] = {"benchmark": "daemon_load", "station": args.station, "cpus": os.cpu_count(),
                               "load_average_before": [round(x, 2) for x in os.getloadavg()],
-                              "load_generator": {"processes": args.workers, "nice": args.load_nice,
+                              "load_generator": {"processes": workers_for(args.workers, args.client[0]),
+                                                 "processes_by_client": {kind: workers_for(args.workers, kind)
+                                                                         for kind in args.client},
+                                                 "nice": args.load_nice,
                                                  "cpus": args.load_cpus or sorted(os.sched_getaffinity(0)),
                                                  "accept_encoding": args.accept_encoding,
-                                                 "client": args.client,
+                                                 "client": args.client, "start": args.start,
                                                  "same_machine": True, "loopback": True}}
     with tempfile.TemporaryDirectory(prefix="cell-daemon-load-") as tmp:
         daemon = BenchDaemon(args.station, Path(tmp), ["--autostart", "--seed", str(args.seed)])

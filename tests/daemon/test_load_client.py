@@ -156,3 +156,12 @@ def test_the_load_counts_good_answers_as_latencies_and_wrong_ones_as_errors(clie
     assert missing["errors"] == missing["statuses"][404] >= 3
     assert short["latencies"] == [] and short["timeouts"] == 0 and short["errors"] >= 3
     assert good["cpu_s_in_window"] > 0.0 and good["cpu_s"] >= good["cpu_s_in_window"]
+
+
+def test_spread_clients_first_ask_at_distinct_even_moments_of_one_interval() -> None:
+    workers, clients, interval = 3, 10, 0.5
+    shares = [4, 3, 3]
+    moments = sorted(d for w, n in enumerate(shares)
+                     for d in daemon_load.first_delays("spread", w, n, workers, clients, interval))
+    assert moments == pytest.approx([k * interval / clients for k in range(clients)])
+    assert daemon_load.first_delays("together", 1, 3, workers, clients, interval) == ()
