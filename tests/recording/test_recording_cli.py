@@ -3,6 +3,7 @@ content for a seeded run, and camera frames dropped (never waited for) when the 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -170,7 +171,8 @@ def test_rerun_connect_streams_to_a_live_server(tmp_path: Path, capsys: pytest.C
     live = tmp_path / "live.rrd"
     server = subprocess.Popen([RERUN, "--bind", "127.0.0.1", "--port", str(port), "--save", str(live)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              env={**os.environ, "RERUN_ANALYTICS": "false"})
+                              env={**os.environ, "RERUN_ANALYTICS": "false"},
+                              start_new_session=True)   # its own group: `rerun` may be a wrapper of the binary
     try:
         deadline = time.monotonic() + 20
         while True:
@@ -186,11 +188,12 @@ def test_rerun_connect_streams_to_a_live_server(tmp_path: Path, capsys: pytest.C
         summary = json.loads(capsys.readouterr().out.splitlines()[-1])
         assert summary["recording"]["segments"] == []  # no file sink was asked for
     finally:
-        server.send_signal(signal.SIGINT)  # the server finishes writing what it received, then exits
-        try:
+        os.killpg(server.pid, signal.SIGINT)  # the server finishes writing what it received, then exits
+        with contextlib.suppress(subprocess.TimeoutExpired):
             server.wait(20)
-        except subprocess.TimeoutExpired:
-            server.kill()
+        with contextlib.suppress(ProcessLookupError):   # whatever of the group is left (a wrapper's child)
+            os.killpg(server.pid, signal.SIGKILL)
+        with contextlib.suppress(subprocess.TimeoutExpired):
             server.wait(10)
     seg = read_segment(live)
     assert seg.application_id == "cell-demo"
