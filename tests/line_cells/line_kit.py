@@ -25,6 +25,18 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
+def cell_of(status: dict[str, Any], name: str) -> dict[str, Any]:
+    """One cell's entry in the supervisor's status."""
+    cell: dict[str, Any] = status["cells"][name]
+    return cell
+
+
+def executing(status: dict[str, Any]) -> bool:
+    """Every cell reachable, in Execute and held by nobody."""
+    return all(c["reachable"] and (c["tags"] or {}).get("state") == "Execute" and c["held_by"] is None
+               for c in status["cells"].values())
+
+
 def pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)

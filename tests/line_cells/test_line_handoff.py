@@ -18,7 +18,7 @@ from typing import Any
 
 import pytest
 from handoff_check import account, ctl, rows
-from line_kit import STATIONS, Supervisor, free_port, pid_alive
+from line_kit import STATIONS, Supervisor, cell_of, executing, free_port, pid_alive
 from mosquitto_kit import Broker, need_mosquitto
 
 LINE = STATIONS / "handoff_cells.toml"
@@ -39,24 +39,14 @@ def broker(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Broker]:
 def line(broker: Broker, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Supervisor]:
     sup = Supervisor(LINE, tmp_path_factory.mktemp("line"), "--mqtt", broker.url).start()
     try:
-        sup.until(_executing, "both cells in Execute", 300)
+        sup.until(executing, "both cells in Execute", 300)
         yield sup
     finally:
         sup.kill_all()
 
 
-def _cell(status: dict[str, Any], name: str) -> dict[str, Any]:
-    cell: dict[str, Any] = status["cells"][name]
-    return cell
-
-
-def _executing(status: dict[str, Any]) -> bool:
-    return all(c["reachable"] and (c["tags"] or {}).get("state") == "Execute" and c["held_by"] is None
-               for c in status["cells"].values())
-
-
 def _done(status: dict[str, Any], name: str = "pack") -> int:
-    tags = _cell(status, name)["tags"]
+    tags = cell_of(status, name)["tags"]
     return int(tags["processed"]) if tags else -1
 
 
@@ -76,10 +66,10 @@ def _brought_back(line: Supervisor, cell: str, pid: int, timeout_s: float = 300.
     last_ack = 0.0
     while time.monotonic() < deadline:
         s = line.status()
-        if s is not None and _cell(s, cell)["pid"] != pid:
-            if _executing(s):
+        if s is not None and cell_of(s, cell)["pid"] != pid:
+            if executing(s):
                 return s
-            if "acknowledged" in (_cell(s, cell)["waiting_for"] or "") and time.monotonic() - last_ack > 5.0:
+            if "acknowledged" in (cell_of(s, cell)["waiting_for"] or "") and time.monotonic() - last_ack > 5.0:
                 ctl(_cells_dir(line) / cell, "ack")
                 last_ack = time.monotonic()
         time.sleep(0.5)
@@ -87,13 +77,13 @@ def _brought_back(line: Supervisor, cell: str, pid: int, timeout_s: float = 300.
 
 
 def _more(line: Supervisor, n: int, what: str) -> dict[str, Any]:
-    base = _done(line.until(_executing, f"the line in Execute ({what})", 240))
-    return line.until(lambda s: _executing(s) and _done(s) >= base + n, f"{n} more parts out ({what})", 240)
+    base = _done(line.until(executing, f"the line in Execute ({what})", 240))
+    return line.until(lambda s: executing(s) and _done(s) >= base + n, f"{n} more parts out ({what})", 240)
 
 
 def test_the_downstream_records_carry_the_upstream_part_and_a_full_buffer_blocks(line: Supervisor) -> None:
-    status = line.until(lambda s: _cell(s, "feed")["tags"]["blocked"], "feed blocked: the buffer to pack full")
-    assert "blocked" in _cell(status, "feed")["causes"]          # the supervisor shows it
+    status = line.until(lambda s: cell_of(s, "feed")["tags"]["blocked"], "feed blocked: the buffer to pack full")
+    assert "blocked" in cell_of(status, "feed")["causes"]          # the supervisor shows it
     _more(line, 20, "after the first block")
     taken = rows(_db(line, "pack"), "SELECT data FROM parts WHERE status = 'done' ORDER BY started_wall")
     first = json.loads(str(taken[0][0]))
@@ -124,30 +114,30 @@ def test_the_buffer_never_held_more_than_its_capacity(line: Supervisor) -> None:
 
 @pytest.mark.parametrize("cell", ["pack", "feed"])
 def test_a_cell_killed_with_parts_in_flight_restarts_alone(line: Supervisor, cell: str) -> None:
-    before = line.until(lambda s: _executing(s) and int(s["cells"]["pack"]["tags"]["processed"]) > 0,
+    before = line.until(lambda s: executing(s) and int(s["cells"]["pack"]["tags"]["processed"]) > 0,
                         "the line in Execute")
-    pid = _cell(before, cell)["pid"]
+    pid = cell_of(before, cell)["pid"]
     other = "feed" if cell == "pack" else "pack"
     os.kill(pid, signal.SIGKILL)
     after = _brought_back(line, cell, pid)
     assert not pid_alive(pid)
-    assert _cell(after, other)["pid"] == _cell(before, other)["pid"]   # the other cell went on
+    assert cell_of(after, other)["pid"] == cell_of(before, other)["pid"]   # the other cell went on
     _more(line, 20, f"after the kill of {cell}")
 
 
 def test_a_cut_link_of_the_downstream_cell(line: Supervisor) -> None:
-    before = line.until(_executing, "the line in Execute")
-    pid = _cell(before, "pack")["pid"]
+    before = line.until(executing, "the line in Execute")
+    pid = cell_of(before, "pack")["pid"]
     os.kill(pid, signal.SIGSTOP)
     cut_at = time.monotonic()
     try:
-        line.until(lambda s: not _cell(s, "pack")["reachable"], "pack unreachable")
+        line.until(lambda s: not cell_of(s, "pack")["reachable"], "pack unreachable")
         while time.monotonic() - cut_at < CUT_S:
             time.sleep(1.0)
     finally:
         os.kill(pid, signal.SIGCONT)
     after = _more(line, 20, "after the cut")
-    assert _cell(after, "pack")["pid"] == pid
+    assert cell_of(after, "pack")["pid"] == pid
 
 
 def test_a_broker_restart_with_parts_in_flight(line: Supervisor, broker: Broker) -> None:
@@ -155,7 +145,7 @@ def test_a_broker_restart_with_parts_in_flight(line: Supervisor, broker: Broker)
     broker.stop()
     try:
         # Without the broker no part reaches pack and no count reaches feed: the buffer fills.
-        line.until(lambda s: _cell(s, "feed")["tags"]["blocked"], "feed blocked while the broker is down")
+        line.until(lambda s: cell_of(s, "feed")["tags"]["blocked"], "feed blocked while the broker is down")
     finally:
         broker.start()
     _more(line, 20, "after the broker restart")

@@ -10,11 +10,10 @@ import signal
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import pytest
 from asyncua import Client, ua
-from line_kit import STATIONS, Supervisor, pid_alive
+from line_kit import STATIONS, Supervisor, cell_of, executing, pid_alive
 
 CUT_S = 30.0          # the network cut
 
@@ -30,26 +29,16 @@ def line(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Supervisor]:
         sup.kill_all()
 
 
-def _cell(status: dict[str, Any], name: str) -> dict[str, Any]:
-    cell: dict[str, Any] = status["cells"][name]
-    return cell
-
-
-def _executing(status: dict[str, Any]) -> bool:
-    return all(c["reachable"] and (c["tags"] or {}).get("state") == "Execute" and c["held_by"] is None
-               for c in status["cells"].values())
-
-
 def test_cells_run_as_their_own_processes_started_downstream_first(line: Supervisor) -> None:
-    status = line.until(lambda s: _cell(s, "pack")["tags"]["processed"] >= 10
+    status = line.until(lambda s: cell_of(s, "pack")["tags"]["processed"] >= 10
                         and s["oee"]["cells"]["pack"]["apt_s"] >= 2, "pack processed 10 parts, 2 s in Execute")
     assert status["start_order"] == ["pack", "feed"]
-    pids = {_cell(status, n)["pid"] for n in ("feed", "pack")}
+    pids = {cell_of(status, n)["pid"] for n in ("feed", "pack")}
     assert len(pids) == 2 and status["pid"] not in pids and all(pid_alive(p) for p in pids)
     assert "started (pack -> feed)" in line.tail(400)
     oee = status["oee"]
     pack = oee["cells"]["pack"]
-    tags = _cell(status, "pack")["tags"]
+    tags = cell_of(status, "pack")["tags"]
     assert pack["produced"] == tags["processed"] and pack["good"] == tags["processed"] - tags["defective"]
     assert pack["quality"] == pytest.approx(pack["good"] / pack["produced"])
     assert 0 < tags["defective"] < tags["processed"]               # every fifth part is rejected
@@ -83,63 +72,63 @@ def test_the_line_is_a_packml_unit_of_its_own_over_opcua(line: Supervisor) -> No
     password = (line.data_dir / "opcua.password").read_text().strip()
     seen, _ = asyncio.run(asyncio.wait_for(_line_unit(line.opcua, password, "two_cells"), 120))
     assert seen == [6, 11]                           # Execute, then Held once both cells held
-    line.until(_executing, "both cells back in Execute after Unhold")
+    line.until(executing, "both cells back in Execute after Unhold")
 
 
 def test_a_cut_link_shows_the_cell_unreachable_holds_upstream_and_recovers(line: Supervisor) -> None:
-    before = line.until(_executing, "the line in Execute")
-    pack_pid = _cell(before, "pack")["pid"]
+    before = line.until(executing, "the line in Execute")
+    pack_pid = cell_of(before, "pack")["pid"]
     os.kill(pack_pid, signal.SIGSTOP)        # the cell stops answering on every port: a cut link
     cut_at = time.monotonic()
     try:
-        held = line.until(lambda s: not _cell(s, "pack")["reachable"] and _cell(s, "feed")["held_by"] == "pack"
-                          and _cell(s, "feed")["tags"]["state"] == "Held", "pack unreachable, feed held")
-        assert "unreachable" in _cell(held, "pack")["causes"]
+        held = line.until(lambda s: not cell_of(s, "pack")["reachable"] and cell_of(s, "feed")["held_by"] == "pack"
+                          and cell_of(s, "feed")["tags"]["state"] == "Held", "pack unreachable, feed held")
+        assert "unreachable" in cell_of(held, "pack")["causes"]
         # Held for the whole cut (bounded by CUT_S, then the link comes back).
         while time.monotonic() - cut_at < CUT_S:
             s = line.status()
-            assert s is not None and _cell(s, "feed")["tags"]["state"] == "Held"
+            assert s is not None and cell_of(s, "feed")["tags"]["state"] == "Held"
             time.sleep(1.0)
     finally:
         os.kill(pack_pid, signal.SIGCONT)
-    after = line.until(_executing, "pack reachable again, feed unheld")
-    assert _cell(after, "pack")["pid"] == pack_pid and _cell(after, "pack")["restarts"] == 0
-    assert _cell(after, "pack")["lost"] == 1
-    assert _cell(after, "feed")["lost"] == 0 and _cell(after, "feed")["pid"] == _cell(before, "feed")["pid"]
+    after = line.until(executing, "pack reachable again, feed unheld")
+    assert cell_of(after, "pack")["pid"] == pack_pid and cell_of(after, "pack")["restarts"] == 0
+    assert cell_of(after, "pack")["lost"] == 1
+    assert cell_of(after, "feed")["lost"] == 0 and cell_of(after, "feed")["pid"] == cell_of(before, "feed")["pid"]
 
 
 def test_a_killed_cell_is_restarted_and_brought_back_without_touching_the_others(line: Supervisor) -> None:
-    before = line.until(_executing, "the line in Execute")
-    feed_pid, pack_pid = _cell(before, "feed")["pid"], _cell(before, "pack")["pid"]
-    pack_processed = _cell(before, "pack")["tags"]["processed"]
+    before = line.until(executing, "the line in Execute")
+    feed_pid, pack_pid = cell_of(before, "feed")["pid"], cell_of(before, "pack")["pid"]
+    pack_processed = cell_of(before, "pack")["tags"]["processed"]
     os.kill(feed_pid, signal.SIGKILL)
     # The restarted daemon reports the part the kill interrupted and refuses Reset until an operator
     # acknowledges it (cell.daemon.recovery): the supervisor waits for that, it does not acknowledge.
-    waiting = line.until(lambda s: "acknowledged" in (_cell(s, "feed")["waiting_for"] or ""),
+    waiting = line.until(lambda s: "acknowledged" in (cell_of(s, "feed")["waiting_for"] or ""),
                          "feed restarted, waiting for the operator's ack", 240)
-    assert _cell(waiting, "feed")["restarts"] == 1 and _cell(waiting, "feed")["tags"]["state"] == "Stopped"
+    assert cell_of(waiting, "feed")["restarts"] == 1 and cell_of(waiting, "feed")["tags"]["state"] == "Stopped"
     _ack_cell(line.data_dir / "line" / "two_cells" / "feed")
-    after = line.until(lambda s: _cell(s, "feed")["restarts"] == 1 and _executing(s), "feed restarted, Execute",
+    after = line.until(lambda s: cell_of(s, "feed")["restarts"] == 1 and executing(s), "feed restarted, Execute",
                        240)
-    assert _cell(after, "feed")["pid"] != feed_pid and not pid_alive(feed_pid)
-    assert _cell(after, "pack")["pid"] == pack_pid
-    assert _cell(after, "pack")["tags"]["processed"] >= pack_processed     # pack kept its run
-    assert "started again" in _cell(after, "feed")["events"]
+    assert cell_of(after, "feed")["pid"] != feed_pid and not pid_alive(feed_pid)
+    assert cell_of(after, "pack")["pid"] == pack_pid
+    assert cell_of(after, "pack")["tags"]["processed"] >= pack_processed     # pack kept its run
+    assert "started again" in cell_of(after, "feed")["events"]
 
 
 def test_an_aborted_cell_stops_the_line_and_the_api_starts_it_again(line: Supervisor) -> None:
-    line.until(_executing, "the line in Execute")
+    line.until(executing, "the line in Execute")
     pack_dir = line.data_dir / "line" / "two_cells" / "pack"
     _ctl(pack_dir, "abort")                          # on the cell itself, as a fault would
-    stopped = line.until(lambda s: not s["running"] and _cell(s, "feed")["tags"]["state"] == "Stopped",
+    stopped = line.until(lambda s: not s["running"] and cell_of(s, "feed")["tags"]["state"] == "Stopped",
                          "the line stopped by pack's abort")
     assert stopped["stopped_by"] == "pack: aborted"
-    assert _cell(stopped, "pack")["tags"]["state"] == "Aborted"
+    assert cell_of(stopped, "pack")["tags"]["state"] == "Aborted"
     _ctl(pack_dir, "clear")                          # the operator clears the fault ...
-    line.until(lambda s: _cell(s, "pack")["tags"]["state"] == "Stopped", "pack cleared")
+    line.until(lambda s: cell_of(s, "pack")["tags"]["state"] == "Stopped", "pack cleared")
     reply = line.command("start")                    # ... and starts the line on its API
     assert reply["state"] == "Execute"
-    after = line.until(_executing, "both cells in Execute again")
+    after = line.until(executing, "both cells in Execute again")
     assert after["running"] and after["stopped_by"] is None
 
 
@@ -160,8 +149,8 @@ def _ack_cell(data_dir: Path) -> None:
 
 
 def test_sigterm_stops_every_cell_and_leaves_no_process(line: Supervisor) -> None:
-    status = line.until(_executing, "the line in Execute")
-    pids = [_cell(status, n)["pid"] for n in ("feed", "pack")]
+    status = line.until(executing, "the line in Execute")
+    pids = [cell_of(status, n)["pid"] for n in ("feed", "pack")]
     assert line.stop() == 0
     assert not any(pid_alive(p) for p in pids)
     log = line.tail(60)
