@@ -31,12 +31,15 @@ phase, after): on a busy 2-core machine every number gets worse.
 
 The load processes share the daemon's cores (there is no other machine, and the clients must talk to
 127.0.0.0/8 only). --load-nice and --load-cpus lower their priority or pin them to some CPUs, standing in
-for clients on another machine; the JSON says what was used ("load_generator").
+for clients on another machine; the JSON says what was used ("load_generator"). The clients and the bare
+server run on the event loop the daemon's control API serves on (``event_loop``: uvloop where installed,
+cell/daemon/service_loop.py; ``--event-loop asyncio``: asyncio's, for comparison), so the control is the
+same server stack without the daemon.
 
     python bench/daemon_load.py --json [--station qc_station | trees/line.toml] [--clients 200]
                                 [--workers 0] [--phase-s 62] [--interval 0.5] [--start together|spread]
                                 [--load-nice 0] [--load-cpus 0,1] [--accept-encoding "gzip, deflate"]
-                                [--client raw | aiohttp | raw,aiohttp]
+                                [--client raw | aiohttp | raw,aiohttp] [--event-loop uvloop|asyncio]
 """
 
 from __future__ import annotations
@@ -57,6 +60,8 @@ from urllib.parse import urlsplit
 
 import raw_status_client
 from daemon_under_test import BenchDaemon
+
+from cell.daemon.service_loop import EVENT_LOOP_ENV, loop_name, new_loop
 
 # numpy and aiohttp are imported where they are used: each load process (spawned) imports this module, and
 # a raw client's process should not spend its CPU, on the daemon's cores, importing what it never calls.
@@ -188,7 +193,8 @@ def _load_process(job: tuple[tuple[Any, ...], int, list[int] | None]) -> dict[st
         os.nice(nice)
     if cpus:
         os.sched_setaffinity(0, cpus)
-    return asyncio.run(load(*args))
+    with asyncio.Runner(loop_factory=new_loop) as runner:   # the daemon's own loop kind: lean clients
+        return runner.run(load(*args))
 
 
 DEFAULT_WORKERS = {"raw": 1, "aiohttp": 4}   # one raw process keeps 400 requests/s on schedule on a busy
@@ -280,7 +286,8 @@ def _stand_in_server(body: bytes, ports: Any, stop: Any) -> None:
             await asyncio.sleep(0.2)
         await runner.cleanup()
 
-    asyncio.run(serve())
+    with asyncio.Runner(loop_factory=new_loop) as runner:   # the loop the daemon's control API serves on
+        runner.run(serve())
 
 
 def load_elsewhere(body: bytes, args: argparse.Namespace, client_kind: str) -> dict[str, Any]:
@@ -353,7 +360,14 @@ def main() -> int:
                         "spread: the clients' first requests spread evenly over one interval")
     parser.add_argument("--accept-encoding", default="gzip, deflate",
                         help='what the clients accept ("identity": uncompressed, as `cell ctl` reads)')
+    parser.add_argument(
+        "--event-loop",
+        choices=("uvloop", "asyncio"),
+        default="uvloop",
+        help="the loop the daemon's control API, the clients and the bare server run on (uvloop: where installed)",
+    )
     args = parser.parse_args()
+    os.environ[EVENT_LOOP_ENV] = args.event_loop   # read by the daemon's server process and the spawned clients
     if not (1 <= args.clients <= 1000 and 1.0 <= args.phase_s <= 600.0 and args.interval >= 0.0
             and 0 <= args.workers <= 16):
         parser.error("--clients 1..1000, --phase-s 1..600, --interval >= 0, --workers 0..16")
@@ -370,7 +384,8 @@ def main() -> int:
                                                  "cpus": args.load_cpus or sorted(os.sched_getaffinity(0)),
                                                  "accept_encoding": args.accept_encoding,
                                                  "client": args.client, "start": args.start,
-                                                 "same_machine": True, "loopback": True}}
+                                                 "same_machine": True, "loopback": True,
+                                                 "event_loop": loop_name(new_loop())}}
     with tempfile.TemporaryDirectory(prefix="cell-daemon-load-") as tmp:
         daemon = BenchDaemon(args.station, Path(tmp), ["--autostart", "--seed", str(args.seed)])
         try:

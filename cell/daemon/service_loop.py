@@ -3,12 +3,20 @@
 The tick thread never runs on this loop and never waits on it: it only reads snapshots the services
 ask for through the runner. Other asyncio services of the daemon (an OPC UA server, say) can share the
 loop: `run(coro, timeout_s)` runs a coroutine on it from any other thread and waits, bounded.
+
+The loop is uvloop's (libuv) where it is installed, asyncio's own otherwise (`new_loop`). Why: the control
+API's cost under many clients is the event loop's own work per connection (accept, read, write, close),
+and uvloop does it in C. bench/daemon_load.py, 200 clients on a new connection per request on the same
+2 cores, on a quiet machine: the API process spent 3.26 s of CPU per 12,200 requests on asyncio's loop
+and 2.36 s on uvloop, and the status p99 went from 102 ms to 88 ms (docs/daemon.md, "Load"). aiohttp
+serves the same on either loop; uvloop has no Windows build, where asyncio's loop serves.
 """
 
 from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import os
 import threading
 from collections.abc import Coroutine
 from typing import Any, TypeVar
@@ -18,11 +26,34 @@ from cell.errors import CellError
 T = TypeVar("T")
 
 
+EVENT_LOOP_ENV = "CELL_EVENT_LOOP"   # "asyncio" forces asyncio's loop (a comparison, or a platform uvloop fails on)
+
+
+def new_loop() -> asyncio.AbstractEventLoop:
+    """A new event loop: uvloop's where it is installed, else asyncio's (see the module's docstring);
+    ``CELL_EVENT_LOOP=asyncio`` in the environment chooses asyncio's."""
+    choice = os.environ.get(EVENT_LOOP_ENV, "uvloop")
+    if choice not in ("uvloop", "asyncio"):
+        raise CellError(f"{EVENT_LOOP_ENV}={choice!r}: expected uvloop or asyncio")
+    if choice == "asyncio":
+        return asyncio.new_event_loop()
+    try:
+        import uvloop
+    except ImportError:
+        return asyncio.new_event_loop()
+    return uvloop.new_event_loop()
+
+
+def loop_name(loop: asyncio.AbstractEventLoop) -> str:
+    """``uvloop`` or ``asyncio``: which loop serves, for logs and benchmarks."""
+    return "uvloop" if type(loop).__module__.startswith("uvloop") else "asyncio"
+
+
 class ServiceLoop:
     """An event loop running on the ``cell-net`` thread from `start()` until `close()`."""
 
     def __init__(self, name: str = "cell-net") -> None:
-        self.loop = asyncio.new_event_loop()
+        self.loop = new_loop()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
 
     def start(self) -> ServiceLoop:
