@@ -61,3 +61,13 @@ def test_every_installed_requirement_is_locked() -> None:
                 todo.append(sub_req)
     assert not missing, f"not in constraints.txt: {missing}"
     assert not drift, f"installed versions differ from constraints.txt: {drift}"
+
+
+def test_the_build_backend_is_pinned_exactly_and_the_license_is_an_spdx_expression() -> None:
+    # pip builds the editable install in an isolated environment that constraints.txt does not reach, so
+    # the backend's version is pinned where pip reads it; setuptools 77 took SPDX strings and announced an
+    # end date for the old `license = {text = ...}` table.
+    pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    for spec in pyproject["build-system"]["requires"]:
+        assert all(s.operator == "==" for s in Requirement(spec).specifier) and Requirement(spec).specifier, spec
+    assert isinstance(pyproject["project"]["license"], str)
