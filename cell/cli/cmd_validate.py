@@ -79,6 +79,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     found: list[Problem] = []
     for path in args.trees:
         found.extend(validation_problems(Path(path), registry))
+    found = list(dict.fromkeys(found))   # a station's .toml and .xml both given: its problems once
     files = len(args.trees)
     if args.json:
         print(json.dumps({"ok": not found, "files": list(args.trees), "problems": [p.to_json() for p in found]}))

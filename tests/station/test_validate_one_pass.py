@@ -133,3 +133,13 @@ def test_a_line_file_checks_each_station_s_tables_and_pose_names(tmp_path: Path)
     assert any(p.startswith(f"{scara}:{line_of(scara, 'linear_sped')}: error: motion.linear_sped: unknown key")
                for p in found), found
     assert len(found) == 2, found
+
+
+def test_a_station_given_as_its_toml_and_its_xml_has_each_problem_reported_once(tmp_path: Path) -> None:
+    toml = qc_copy(tmp_path, ("qc_subtrees.xml", 'pose="photo"', 'pose="pikc"'))
+    proc = cell("validate", str(toml), str(tmp_path / "qc_station.xml"))
+    assert proc.returncode == 1
+    at = line_of(tmp_path / "qc_subtrees.xml", 'pose="pikc"')
+    assert problems(proc) == [f"{tmp_path / 'qc_subtrees.xml'}:{at}: error: MoveTo port 'pose': no pose 'pikc' in "
+                              "the station's [poses] (photo)"]
+    assert "1 problem in 2 file(s)" in proc.stderr
