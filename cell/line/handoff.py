@@ -142,8 +142,12 @@ class Handoff:
             # A part taken by a run that ended with its record unfinished is back at the entry.
             db.execute("UPDATE inbox SET status = 'waiting', record = NULL WHERE status = 'taken' AND record IN "
                        "(SELECT id FROM parts WHERE status = 'interrupted')")
+            if plan.exit_to is not None:   # this run hands parts over at its exit (`_hand_over_left_at_exit`)
+                db.execute("UPDATE runs SET info = json_set(COALESCE(info, '{}'), '$.hands_over_to', ?) "
+                           "WHERE run_id = ?", (plan.exit_to, records.run_id))
         records.finish_listeners.append(self._finished)
         self._handed = self._count("SELECT COUNT(*) FROM handoffs WHERE to_cell = ?", (plan.exit_to or "",))
+        self.left_at_exit = self._hand_over_left_at_exit() if plan.exit_to is not None else []
 
     # -- the exit ---------------------------------------------------------------------------------------
     def exit_open(self) -> bool:
@@ -197,6 +201,36 @@ class Handoff:
                        (handoff_topic(self.plan.line, self.plan.cell), json.dumps(payload), wall))
         self._handed += 1
         return part
+
+    def _hand_over_left_at_exit(self) -> list[str]:
+        """Hand over what the last run left at the exit: a part it finished there as accepted (a
+        destination other than the storage) and stopped before handing over, killed in the ticks between
+        the record's finish and `HandOver` (trees/qc_line.xml HandOff). The record says the part was put
+        down at the exit, the downstream cell collects from there, and a part nobody hands over would be
+        lost to the line. Only when the last run handed parts over to the same cell, and only its parts:
+        an older accepted part not handed over is history (a run before this cell was in a line), not a
+        part at the exit. Returns the records handed over."""
+        last = self._query("SELECT run_id, json_extract(COALESCE(info, '{}'), '$.hands_over_to') FROM runs "
+                           "WHERE station = ? AND run_id != ? ORDER BY started_wall DESC LIMIT 1",
+                           (self.records.station, self.records.run_id))
+        if not last or last[0][1] != self.plan.exit_to:
+            return []
+        left = self._query("SELECT id, finished_station FROM parts WHERE station = ? AND run_id = ? AND "
+                           "status = 'done' AND lower(verdict) = 'accept' AND destination NOT LIKE 'storage:%' "
+                           "AND id NOT IN (SELECT record FROM handoffs) ORDER BY finished_wall, id",
+                           (self.records.station, last[0][0]))
+        handed = []
+        for record, finished_at in left:
+            try:
+                part = self.hand_over(str(record), float(finished_at or 0.0))
+            except (CellError, sqlite3.Error) as exc:   # its part id went over already (another record)
+                log.error("%s: %s, finished at the exit by the last run, not handed over: %s", self.station,
+                          record, exc)
+                continue
+            log.warning("%s: %s was finished at the exit by the last run, which stopped before handing it over: "
+                        "handed over to cell %s now as %s", self.station, record, self.plan.exit_to, part)
+            handed.append(str(record))
+        return handed
 
     # -- the entry --------------------------------------------------------------------------------------
     def arrivals(self, now: float) -> list[Arrival]:
@@ -277,7 +311,8 @@ class Handoff:
         return {"next": self.plan.exit_to, "capacity": self.plan.capacity, "handed_over": self._handed,
                 "in_buffer": self.in_buffer(), "exit_open": self.exit_open(), "upstream": list(self.plan.upstream),
                 "waiting": self.waiting() if self.plan.upstream else 0, "received": self.received,
-                "duplicates_dropped": self.duplicates, "subscribed": sub is not None and sub.subscribed}
+                "duplicates_dropped": self.duplicates, "subscribed": sub is not None and sub.subscribed,
+                "handed_over_at_start": list(self.left_at_exit)}
 
     def _on_handoff(self, db: sqlite3.Connection, payload: dict[str, Any]) -> None:
         part = payload.get("part")

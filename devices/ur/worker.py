@@ -30,6 +30,7 @@ RTDE_PORT = 30004
 # robot_mode / safety_mode numbers (RTDE guide; devices.ur.modes has the names).
 ROBOT_MODE_RUNNING = 7
 SAFETY_NORMAL, SAFETY_REDUCED = 1, 2
+ROBOT_STATUS_PROGRAM_RUNNING = 1 << 1   # robot_status_bits bit 1 (devices.ur.modes)
 
 # The fields the adapter needs; a short recipe keeps the stream light (ur-rtde asks for ~60).
 RECEIVE_VARIABLES = [
@@ -125,7 +126,10 @@ class Session:
             "safety_status_bits": int(r.getSafetyStatusBits()),
             "protective_stop": bool(r.isProtectiveStopped()),
             "emergency_stop": bool(r.isEmergencyStopped()),
-            "program_running": c is not None and bool(c.isProgramRunning()),
+            # From the receive interface's own package, as the safety mode and runtime state are: the
+            # control interface's isProgramRunning() reads the same bit from its own RTDE stream, which can
+            # be a package ahead, so a protective stop read as "program stopped, safety NORMAL" (issue 18).
+            "program_running": c is not None and bool(int(r.getRobotStatus()) & ROBOT_STATUS_PROGRAM_RUNNING),
             "async": 0 if c is None else int(c.getAsyncOperationProgressEx().value()),
             "control": c is not None,
         }
