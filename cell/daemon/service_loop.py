@@ -6,10 +6,11 @@ loop: `run(coro, timeout_s)` runs a coroutine on it from any other thread and wa
 
 The loop is uvloop's (libuv) where it is installed, asyncio's own otherwise (`new_loop`). Why: the control
 API's cost under many clients is the event loop's own work per connection (accept, read, write, close),
-and uvloop does it in C. bench/daemon_load.py, 200 clients on a new connection per request on the same
-2 cores, on a quiet machine: the API process spent 3.26 s of CPU per 12,200 requests on asyncio's loop
-and 2.36 s on uvloop, and the status p99 went from 102 ms to 88 ms (docs/daemon.md, "Load"). aiohttp
-serves the same on either loop; uvloop has no Windows build, where asyncio's loop serves.
+and uvloop does it in C. bench/daemon_load.py (--event-loop asyncio|uvloop), 200 clients on a new
+connection per request on the same 2 cores, all asking at once, on a quiet machine: the API process spent
+6.1 s of CPU per 25,000 requests on asyncio's loop and 4.4 s on uvloop, and the status p99 went from 86 ms
+to 55 ms (docs/daemon.md, "Control API"). aiohttp serves the same on either loop; uvloop has no Windows
+build, where asyncio's loop serves.
 """
 
 from __future__ import annotations
