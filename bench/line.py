@@ -38,16 +38,11 @@ from pathlib import Path
 from typing import Any
 
 from cell.line.handoff import read_handoff_status
+from cell.ports import free_loopback_port as free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 STATION = ROOT / "tests" / "plant" / "stations" / "unit.toml"
 PLUGIN = ROOT / "tests" / "daemon" / "plugin"
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def line_file(directory: Path, cells: int) -> Path:

@@ -37,17 +37,13 @@ import numpy as np
 from asyncua import Client
 from daemon_under_test import BenchDaemon
 
+from cell.ports import free_loopback_port as free_port
+
 ROOT = Path(__file__).resolve().parents[1]
 STATION = ROOT / "tests" / "plant" / "stations" / "unit.toml"
 PLUGIN = ROOT / "tests" / "daemon" / "plugin"
 PACKML_NS = "http://opcfoundation.org/UA/PackML/"
 CELL_NS = "urn:cell:packml"
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def percentiles(values: list[float]) -> dict[str, float]:

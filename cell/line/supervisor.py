@@ -25,7 +25,6 @@ import contextlib
 import logging
 import os
 import signal
-import socket
 import threading
 import time
 from dataclasses import dataclass, field
@@ -38,6 +37,7 @@ from cell.line.cell_link import CellCommandRefused, CellLink
 from cell.line.cell_process import CellProcess
 from cell.line.cells import CellSpec, LineCells
 from cell.line.oee import UnitTimes, line_oee
+from cell.ports import free_loopback_port
 from cell.station.line import LineConfig
 
 log = logging.getLogger("cell.line")
@@ -49,12 +49,6 @@ _PRECEDENCE = (S.Aborting, S.Aborted, S.Stopping, S.Stopped, S.Clearing, S.Holdi
 RETRY_S = 5.0          # a refused bring-up of a cell that came back is tried again this often
 COMMANDS = {"reset": "Reset", "start": "Start", "stop": "Stop", "hold": "Hold", "unhold": "Unhold",
             "suspend": "Suspend", "unsuspend": "Unsuspend", "abort": "Abort", "clear": "Clear"}
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 @dataclass
@@ -142,7 +136,7 @@ class LineSupervisor:
         for spec in self.cells.cells.values():
             unit = self.config.stations[spec.stations[0]].name
             if spec.spawn:
-                endpoint = f"opc.tcp://127.0.0.1:{spec.port or free_port()}"
+                endpoint = f"opc.tcp://127.0.0.1:{spec.port or free_loopback_port()}"
                 process = CellProcess(spec.name, self.config.path, endpoint, self.data_dir / spec.name,
                                       sim=self.options.sim, seed=self.options.seed, mqtt=self.options.mqtt,
                                       sim_speed=self.options.sim_speed)
@@ -449,7 +443,7 @@ class LineSupervisor:
     def _start_unit(self, token_path: Path) -> None:
         from cell.plant.opcua import PackMLServer
 
-        self.opcua_endpoint = self.options.opcua or f"opc.tcp://127.0.0.1:{free_port()}"
+        self.opcua_endpoint = self.options.opcua or f"opc.tcp://127.0.0.1:{free_loopback_port()}"
         self._unit = PackMLServer(self.opcua_endpoint, _LineSpeed(self.config.name),  # type: ignore[arg-type]
                                   self.ask, token_path)   # (the two members of a tracker it uses)
         self._unit.start(self.unit_tags())

@@ -30,6 +30,9 @@ class Accounting:
     in_buffer: list[str] = field(default_factory=list)      # received downstream, not taken yet
     in_outbox: list[str] = field(default_factory=list)      # not published yet when the line stopped
     in_work: list[str] = field(default_factory=list)        # taken downstream, its record cut by the stop
+    # Done downstream; the upstream cell was killed after handing it over and before it finished its own
+    # record (a tree that hands over first, then finishes: that record stays interrupted, the part moved on).
+    cut_after_handover: list[str] = field(default_factory=list)
     lost: list[str] = field(default_factory=list)
     duplicated: list[str] = field(default_factory=list)
     other: list[str] = field(default_factory=list)
@@ -55,7 +58,12 @@ def account(line_file: Path, cells_dir: Path, up: str, up_db: Path, down_db: Pat
         elif part in pending:
             out.in_outbox.append(part)
         elif g.problems and all(p.startswith("cell ") and p.endswith(" is interrupted") for p in g.problems):
-            out.in_work.append(part)
+            cut = [e for e in g.records if e.record.status == "interrupted"]
+            if all(e.cell == up and e.handed_to is not None for e in cut) and \
+                    any(e.cell != up and e.record.status == "done" for e in g.records):
+                out.cut_after_handover.append(part)
+            else:
+                out.in_work.append(part)
         elif any("not received" in p for p in g.problems):
             out.lost.append(part)
         else:

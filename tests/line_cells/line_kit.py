@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -14,15 +13,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from cell.ports import free_loopback_port as free_port
+
 HERE = Path(__file__).resolve().parent
 STATIONS = HERE / "stations"
 PLUGIN = HERE.parent / "daemon" / "plugin"     # the daemon tests' part-record skills
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def cell_of(status: dict[str, Any], name: str) -> dict[str, Any]:

@@ -158,6 +158,8 @@ def test_no_part_was_lost_or_duplicated(line: Supervisor) -> None:
     assert result.lost == [] and result.duplicated == [] and result.other == []
     assert len(result.in_buffer) + len(result.in_outbox) <= CAPACITY          # what the stop left in the buffer
     assert len(result.in_work) <= 1                                           # ... and in pack's hands
-    assert result.complete == result.handed - len(result.in_buffer) - len(result.in_outbox) - len(result.in_work)
+    assert len(result.cut_after_handover) <= 1        # the kill of feed, if it fell between HandOver and FinishPart
+    assert result.complete == result.handed - len(result.in_buffer) - len(result.in_outbox) - len(result.in_work) \
+        - len(result.cut_after_handover)
     parts = rows(_db(line, "pack"), "SELECT json_extract(data, '$.part') FROM parts WHERE status = 'done'")
     assert len(parts) == len({p[0] for p in parts}) == result.complete

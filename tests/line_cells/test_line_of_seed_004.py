@@ -58,6 +58,7 @@ def test_the_qc_cell_hands_its_parts_to_the_amr_cell_end_to_end(tmp_path: Path, 
     assert result.lost == [] and result.duplicated == [] and result.other == []
     assert result.complete >= PARTS and len(result.in_buffer) + len(result.in_outbox) <= 3   # [cells.qc] buffer
     assert len(result.in_work) <= 1                                                # on the AMR at the stop
+    assert result.cut_after_handover == []            # qc_line.xml finishes a record before it hands the part over
     # A rejected part's genealogy ends at the QC station, complete; the command says so.
     rejected = [rid for rid, (status_, verdict) in qc_records.items() if status_ == "done" and verdict == "reject"]
     for rid in [*rejected[:1], str(delivered[0][1])]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import socket
 import sys
 from pathlib import Path
 
@@ -13,10 +12,8 @@ if str(HERE.parent / "daemon") not in sys.path:
 
 from daemon_kit import DaemonProcess  # noqa: E402   (tests/daemon: a cell daemon subprocess)
 
+from cell.ports import free_loopback_port as free_port  # noqa: E402
+
 __all__ = ["HERE", "STATION", "DaemonProcess", "free_port"]
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])

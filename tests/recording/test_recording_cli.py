@@ -20,6 +20,7 @@ import pytest
 from recording_kit import RERUN, make_station, open_station, options, run_recorded, verify
 
 from cell.cli.main import main
+from cell.ports import free_loopback_port as free_port
 from cell.recording import Recorder
 from cell.recording.images import FrameJob
 from cell.recording.readback import Segment, node_statuses, read_segment
@@ -155,19 +156,13 @@ def test_a_busy_compressor_drops_frames_and_counts_them(tmp_path: Path) -> None:
     assert [v for _, v in seg.rows("/cameras/cam/dropped", "Scalars:scalars")] == [[float(n)] for n in range(1, 9)]
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
 def test_rerun_connect_streams_to_a_live_server(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     """`--rerun-connect` against a real rerun gRPC server (the `rerun` command saving what it receives:
     a viewer without a window), on loopback."""
     make_station(tmp_path / "trees")
     monkeypatch.chdir(tmp_path)
-    port = _free_port()
+    port = free_port()
     live = tmp_path / "live.rrd"
     server = subprocess.Popen([RERUN, "--bind", "127.0.0.1", "--port", str(port), "--save", str(live)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
