@@ -64,6 +64,7 @@ class _Move:
     target: tuple[float, ...]            # joints (rad) or pose (mm, rad)
     accel_si: float
     operation: int | None = None
+    ended_short_at: float | None = None  # controller time its operation was first seen ended short of the target
 
 
 @dataclass
@@ -77,6 +78,11 @@ class _Write:
 
 # stopL deceleration (m/s^2) when the arm moves with no move of ours running (after a restart).
 _DEFAULT_STOP_DECEL = 2.0
+# A move's operation ends in the control interface's RTDE stream (the async word), its cause shows in the
+# receive interface's (the safety mode): two connections, each read by its own thread, and a loaded run saw the
+# first a package ahead, a protective stop read as "stopped short". A move that ended short waits this much
+# controller time on the receive stream for a cause before it is failed as stopped (issue 18).
+CAUSE_GRACE_S = 0.1
 
 
 def _operation(word: int) -> tuple[int, bool]:
@@ -385,13 +391,18 @@ class URRobot:
             operation, running = _operation(int(state["async"]))
             if fault is None and (operation != move.operation or running):
                 return
+            error = None if fault is not None else self._arrival_error(move, state)
+            if error is not None:
+                now = float(state["timestamp"])
+                if move.ended_short_at is None:
+                    move.ended_short_at = now
+                if now - move.ended_short_at < CAUSE_GRACE_S:
+                    return
             self._move = None
             if fault is not None:
                 move.status.set_exception(DeviceFault(self.name, f"the move failed: {fault.reason}",
                                                       code=fault.code))
-                return
-            error = self._arrival_error(move, state)
-            if error is None:
+            elif error is None:
                 move.status.set_finished(None)
             else:
                 move.status.set_exception(DeviceFault(self.name, error, code="stopped"))

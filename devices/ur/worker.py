@@ -31,6 +31,7 @@ RTDE_PORT = 30004
 ROBOT_MODE_RUNNING = 7
 SAFETY_NORMAL, SAFETY_REDUCED = 1, 2
 ROBOT_STATUS_PROGRAM_RUNNING = 1 << 1   # robot_status_bits bit 1 (devices.ur.modes)
+SNAPSHOT_TRIES = 10                     # reads of the fields before the last one is taken as it is
 
 # The fields the adapter needs; a short recipe keeps the stream light (ur-rtde asks for ~60).
 RECEIVE_VARIABLES = [
@@ -74,6 +75,42 @@ def _probe(host: str, port: int, timeout_s: float) -> None:
         raise WorkerError(f"cannot reach {host}:{port}: {exc.strerror or exc}", "no_route") from None
 
 
+def package_snapshot(receive: Any, tries: int = SNAPSHOT_TRIES) -> dict[str, Any]:
+    """The receive interface's fields, all from one RTDE package.
+
+    ur-rtde takes the package's lock in each getter and the receive thread writes a whole package under
+    it, but nothing holds a series of getters together: a package can land between two of them. A loaded
+    run read a protective stop as "program stopped" with "safety mode NORMAL, runtime state PLAYING",
+    the safety mode from the package before the stop and the status bits from the one after (issue 18).
+    So the package's timestamp is read before and after the fields (a sequence lock): when it moved, the
+    fields are read again. Every package has a new timestamp (the controller's clock, RTDE guide)."""
+    r = receive
+    state: dict[str, Any] = {}
+    for _ in range(tries):
+        stamp = float(r.getTimestamp())
+        status = int(r.getRobotStatus())
+        state = {
+            "connected": bool(r.isConnected()),
+            "timestamp": stamp,
+            "q": list(r.getActualQ()),
+            "tcp": list(r.getActualTCPPose()),
+            "din": int(r.getActualDigitalInputBits()),
+            "dout": int(r.getActualDigitalOutputBits()),
+            "robot_mode": int(r.getRobotMode()),
+            "safety_mode": int(r.getSafetyMode()),
+            "runtime_state": int(r.getRuntimeState()),
+            "safety_status_bits": int(r.getSafetyStatusBits()),
+            "protective_stop": bool(r.isProtectiveStopped()),
+            "emergency_stop": bool(r.isEmergencyStopped()),
+            "program_running": bool(status & ROBOT_STATUS_PROGRAM_RUNNING),
+        }
+        if float(r.getTimestamp()) == stamp:
+            return state
+    # Packages kept landing mid-read (a worker starved for whole periods): the last read is the best there
+    # is, and the next snapshot, a period later, is whole again.
+    return state
+
+
 class Session:
     """The three ur-rtde interfaces of one connection to one controller."""
 
@@ -112,27 +149,13 @@ class Session:
                 raise WorkerError("the controller refused the TCP offset", "refused_command")
 
     def snapshot(self) -> dict[str, Any]:
-        r, c = self.receive, self.control
-        return {
-            "connected": bool(r.isConnected()) and (c is None or bool(c.isConnected())),
-            "timestamp": float(r.getTimestamp()),
-            "q": list(r.getActualQ()),
-            "tcp": list(r.getActualTCPPose()),
-            "din": int(r.getActualDigitalInputBits()),
-            "dout": int(r.getActualDigitalOutputBits()),
-            "robot_mode": int(r.getRobotMode()),
-            "safety_mode": int(r.getSafetyMode()),
-            "runtime_state": int(r.getRuntimeState()),
-            "safety_status_bits": int(r.getSafetyStatusBits()),
-            "protective_stop": bool(r.isProtectiveStopped()),
-            "emergency_stop": bool(r.isEmergencyStopped()),
-            # From the receive interface's own package, as the safety mode and runtime state are: the
-            # control interface's isProgramRunning() reads the same bit from its own RTDE stream, which can
-            # be a package ahead, so a protective stop read as "program stopped, safety NORMAL" (issue 18).
-            "program_running": c is not None and bool(int(r.getRobotStatus()) & ROBOT_STATUS_PROGRAM_RUNNING),
-            "async": 0 if c is None else int(c.getAsyncOperationProgressEx().value()),
-            "control": c is not None,
-        }
+        c = self.control
+        state = package_snapshot(self.receive)
+        state["connected"] = state["connected"] and (c is None or bool(c.isConnected()))
+        state["program_running"] = c is not None and state["program_running"]
+        state["async"] = 0 if c is None else int(c.getAsyncOperationProgressEx().value())
+        state["control"] = c is not None
+        return state
 
     def _async_word(self) -> int:
         return int(self.control.getAsyncOperationProgressEx().value())

@@ -225,7 +225,7 @@ class RobotContract:
         assert harness.wait_until(lambda: robot.state().moving, 1.0)
         harness.inject_protective_stop()
         harness.finish(status, 1.0)
-        assert status.error is not None and status.error.code == "protective_stop"
+        assert status.error is not None and status.error.code == "protective_stop", status.error
         assert harness.wait_until(lambda: robot.fault() is not None, 1.0)
         fault = robot.fault()
         assert fault is not None and fault.code == "protective_stop"
