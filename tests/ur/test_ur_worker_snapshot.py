@@ -41,41 +41,27 @@ class StandInReceive:
         self.stamps += 1
         return float(self._field("timestamp"))
 
-    def getRobotStatus(self) -> int:
-        return int(self._field("status"))
-
     def isConnected(self) -> bool:
         return True
 
-    def getActualQ(self) -> list[float]:
-        return list(self._field("q"))
-
-    def getActualTCPPose(self) -> list[float]:
-        return list(self._field("tcp"))
-
-    def getActualDigitalInputBits(self) -> int:
-        return int(self._field("din"))
-
-    def getActualDigitalOutputBits(self) -> int:
-        return int(self._field("dout"))
-
-    def getRobotMode(self) -> int:
-        return int(self._field("robot_mode"))
-
-    def getSafetyMode(self) -> int:
-        return int(self._field("safety_mode"))
-
-    def getRuntimeState(self) -> int:
-        return int(self._field("runtime_state"))
-
-    def getSafetyStatusBits(self) -> int:
-        return int(self._field("safety_bits"))
+    def isEmergencyStopped(self) -> bool:
+        return False
 
     def isProtectiveStopped(self) -> bool:
         return bool(self._field("safety_bits") & 4)
 
-    def isEmergencyStopped(self) -> bool:
-        return False
+    def __getattr__(self, getter: str) -> Any:
+        """The other getters: each reads one field of the current package."""
+        if getter not in GETTERS:
+            raise AttributeError(getter)
+        field = GETTERS[getter]
+        return lambda: self._field(field)
+
+
+# ur-rtde's getter -> the stand-in package's field
+GETTERS = {"getRobotStatus": "status", "getActualQ": "q", "getActualTCPPose": "tcp",
+           "getActualDigitalInputBits": "din", "getActualDigitalOutputBits": "dout", "getRobotMode": "robot_mode",
+           "getSafetyMode": "safety_mode", "getRuntimeState": "runtime_state", "getSafetyStatusBits": "safety_bits"}
 
 
 def _consistent(state: dict[str, Any]) -> bool:
