@@ -28,13 +28,16 @@ class HealthChange:
 
 class DeviceHealth:
     def __init__(self, devices: Mapping[str, Device]) -> None:
-        # Aliases (io = "robot") are one device: poll it once, under its first role.
+        # Aliases (io = "robot") are one device: poll it once, under its first role, and report it
+        # under every role (a page or a supervisor looks a device up by the role its tree uses).
         self._devices: list[tuple[str, Device]] = []
-        seen: set[int] = set()
+        self._first_role: dict[str, str] = {}
+        first: dict[int, str] = {}
         for role, device in devices.items():
-            if id(device) not in seen:
-                seen.add(id(device))
+            if id(device) not in first:
+                first[id(device)] = role
                 self._devices.append((role, device))
+            self._first_role[role] = first[id(device)]
         self._robots = [(role, device) for role, device in self._devices if isinstance(device, Robot)]
         self.standing: dict[str, DeviceFault] = {}
 
@@ -73,8 +76,12 @@ class DeviceHealth:
                 for role, robot in self._robots if role not in self.standing and _moves(robot)]
 
     def to_json(self) -> dict[str, dict[str, str] | None]:
-        return {role: ({"code": self.standing[role].code, "reason": self.standing[role].reason}
-                       if role in self.standing else None) for role in self.roles}
+        """Every role's standing fault or None, an alias's being its device's (the same object)."""
+        found: dict[str, dict[str, str] | None] = {}
+        for role, polled_as in self._first_role.items():
+            fault = self.standing.get(polled_as)
+            found[role] = None if fault is None else {"code": fault.code, "reason": fault.reason}
+        return found
 
 
 def _moves(robot: Robot) -> bool:

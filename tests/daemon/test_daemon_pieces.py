@@ -183,9 +183,13 @@ def test_a_standing_fault_is_reported_once_and_its_end_too() -> None:
     (change,) = health.poll()
     assert change.role == "robot" and change.fault is not None and change.fault.code == "protective_stop"
     assert health.poll() == [] and health.causes()[0].startswith("robot: protective stop")
+    # the alias is polled once but reported under both roles, with the same fault
+    assert health.to_json()["io"] == health.to_json()["robot"] == {"code": "protective_stop",
+                                                                   "reason": change.fault.reason}
     robot.sim_unlock_protective_stop()
     (gone,) = health.poll()
     assert gone.fault is None and gone.previous is not None and health.causes() == []
+    assert health.to_json() == {"robot": None, "io": None}
 
 
 def test_a_health_check_that_raises_is_a_fault_of_that_device() -> None:
