@@ -19,7 +19,8 @@ version of its files is installed when *that* station rests (Stopped, Idle, Held
 others run on; ``POST /api/reload`` (``{"station": NAME}`` for one, else every station) and SIGHUP
 force a check. A change of the line file itself (stations, wires, ``[sim]``) needs a restart and is
 reported as such. The line file has no ``[daemon]`` table: the defaults and the command line's
-options apply.
+options apply (``--db`` is refused: each station keeps its own database). systemd's notifications
+(`cell.daemon.systemd`) as for one station, with the line's state.
 """
 
 from __future__ import annotations
@@ -39,8 +40,10 @@ from cell.daemon.line_status import LineSnapshot, station_part
 from cell.daemon.requests import BadRequest, RequestQueue
 from cell.daemon.served import ServedDaemon
 from cell.daemon.settings import DaemonSettings
+from cell.daemon.systemd import SystemdNotifier
 from cell.daemon.tick_loop import FixedRateLoop
 from cell.daemon.token import ENGINEER_TOKEN_FILE, default_token_path, load_or_create_token
+from cell.errors import CellError
 from cell.lifecycle import StateChange
 
 if TYPE_CHECKING:
@@ -84,6 +87,8 @@ class LineDaemon(ServedDaemon):
         self.handoff: Any = None   # cell.line.handoff.Handoff of a cell with a next or an upstream cell
         self.snapshot: LineSnapshot | None = None
         self.failing_ticks: FailingTicks | None = None
+        self.notifier = SystemdNotifier()   # as for one station: a cell of a line runs under systemd too
+        self._status_said: str | None = None
 
     def run(self) -> int:
         from cell.clock import WallClock
@@ -93,6 +98,8 @@ class LineDaemon(ServedDaemon):
         from cell.tree.registry import NodeRegistry
 
         opts = self.options
+        if opts.db is not None:   # as `cell run LINE` says: never a path silently not used
+            raise CellError("--db names one station's database; a line keeps one per station (default places)")
         config = load_line_config(self.path)
         self.line_name = config.name
         plan = None
@@ -147,8 +154,11 @@ class LineDaemon(ServedDaemon):
             log.info("token file %s%s", token_path, " (new)" if created else "")
             log.info("listening on %s", self.url)
             self._autostart = "reset" if self.settings.autostart else None
+            self._status_said = self.controller.state_name()
+            self.notifier.ready(f"{config.name}: {self._status_said}")
             self.loop.run(self._tick)
         finally:
+            self.notifier.stopping()
             api.close()
             if remove_runtime_file is not None:
                 remove_runtime_file()
@@ -168,6 +178,7 @@ class LineDaemon(ServedDaemon):
             finally:
                 session.close_recorders()
                 session.close_records()
+                self.notifier.close()
         log.info("exit %d", self.exit_code)
         return self.exit_code
 
@@ -178,7 +189,13 @@ class LineDaemon(ServedDaemon):
             self.exit_code = 1
             loop.stop()
             return
-        self._last_tick = time.monotonic()
+        self._last_tick = now = time.monotonic()
+        self.notifier.watchdog(now)
+        if self.notifier.enabled:   # the line's state, or each station's while they differ
+            said = controller.state_name()
+            if said != self._status_said:
+                self._status_said = said
+                self.notifier.status(str(said))
         if self.plant is not None:
             failing.guarded("the plant interfaces", self.plant.after_tick)
         if self._autostart is not None:

@@ -1,11 +1,18 @@
 """`cell daemon LINE`: a line file under the daemon, each station its own PackML state machine and tree;
 commands from the control API reach every station, SIGTERM stops them all and the daemon exits 0 with
-every part record accounted for."""
+every part record accounted for; systemd hears it as it hears one station."""
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
+import socket
 import sqlite3
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 from daemon_kit import DaemonProcess
@@ -21,8 +28,43 @@ def _open_records(data_dir: Path) -> list[tuple[str, str]]:
     return rows
 
 
+@contextlib.contextmanager
+def _systemd(path: Path) -> Iterator[list[str]]:
+    """A datagram socket standing in for systemd's $NOTIFY_SOCKET, read all along (its queue is short)."""
+    heard: list[str] = []
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(path))
+    sock.settimeout(0.2)
+    done = threading.Event()
+
+    def listen() -> None:
+        while not done.is_set():
+            with contextlib.suppress(TimeoutError):
+                heard.extend(sock.recv(4096).decode().split("\n"))
+
+    reader = threading.Thread(target=listen, daemon=True)
+    reader.start()
+    try:
+        yield heard
+    finally:
+        done.set()
+        reader.join(5.0)
+        sock.close()
+
+
 def test_a_line_runs_under_the_daemon_and_hold_and_sigterm_reach_every_station(tmp_path: Path) -> None:
-    daemon = DaemonProcess(LINE, tmp_path).start()
+    with _systemd(tmp_path / "notify.sock") as heard:
+        _run_the_line(tmp_path, heard)
+    # As systemd runs it (Type=notify, WatchdogSec): ready once it listens, the line's state, the pings,
+    # and the way out.
+    assert "READY=1" in heard and "STATUS=line: Stopped" in heard and "WATCHDOG=1" in heard
+    assert "STATUS=Idle" in heard and "STATUS=Execute" in heard and "STATUS=Held" in heard
+    assert heard.index("READY=1") < heard.index("STATUS=Idle") < heard.index("STOPPING=1")
+
+
+def _run_the_line(tmp_path: Path, heard: list[str]) -> None:
+    daemon = DaemonProcess(LINE, tmp_path, env={"NOTIFY_SOCKET": str(tmp_path / "notify.sock"),
+                                                "WATCHDOG_USEC": "1000000"}).start()
     try:
         status = daemon.status()
         assert status["line"] == "line" and status["state"] == "Stopped"
@@ -47,3 +89,13 @@ def test_a_line_runs_under_the_daemon_and_hold_and_sigterm_reach_every_station(t
     log = daemon.log()
     assert "line: Held -> Stopped" in log and "exit 0" in log
     assert _open_records(tmp_path) == []    # an unfinished part is marked interrupted, never left in progress
+
+
+def test_a_line_daemon_refuses_db_as_cell_run_does(tmp_path: Path) -> None:
+    env = {**os.environ, "CELL_DATA_DIR": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-m", "cell", "daemon", str(LINE), "--sim", "--port", "0",
+                          "--db", str(tmp_path / "parts.sqlite")], capture_output=True, text=True, env=env,
+                         timeout=120)
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    assert "--db names one station's database; a line keeps one per station" in out.stderr
+    assert not (tmp_path / "parts.sqlite").exists() and list(tmp_path.glob("*.sqlite")) == []
