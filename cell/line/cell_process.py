@@ -20,6 +20,7 @@ from typing import IO
 
 log = logging.getLogger("cell.line")
 PR_SET_PDEATHSIG = 1
+SYSTEMD_ONLY_FOR_THE_UNIT = ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID")
 
 
 def _die_with_parent() -> None:   # runs in the child between fork and exec
@@ -67,7 +68,10 @@ class CellProcess:
         self.data_dir.mkdir(parents=True, exist_ok=True)
         if self._log is None:
             self._log = open(self.log_path, "ab")   # noqa: SIM115   (kept open while the process lives)
-        env = {**os.environ, "CELL_DATA_DIR": str(self.data_dir)}
+        # systemd's variables are the supervisor's (the unit's main process): a cell that inherited them
+        # would tell systemd it is the service (READY=1, MAINPID=its own pid).
+        env = {key: value for key, value in os.environ.items() if key not in SYSTEMD_ONLY_FOR_THE_UNIT}
+        env["CELL_DATA_DIR"] = str(self.data_dir)
         self.proc = subprocess.Popen(self.argv(), stdin=subprocess.DEVNULL, stdout=self._log,
                                      stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent)
         self.starts += 1

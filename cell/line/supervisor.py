@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cell.daemon.systemd import SystemdNotifier
 from cell.errors import CellError
 from cell.lifecycle import CommandRefused, PackMLState
 from cell.line.cell_link import CellCommandRefused, CellLink
@@ -130,6 +131,7 @@ class LineSupervisor:
         self._state = S.Stopped
         self._unit: Any = None
         self.polls = 0
+        self.notifier = SystemdNotifier()   # the unit's main process under systemd; its cells are not
 
     # -- setup -----------------------------------------------------------------------------------------
     def _make_watches(self) -> None:
@@ -168,6 +170,7 @@ class LineSupervisor:
                      len(self.watches), ", ".join(self.watches), self.url, self.opcua_endpoint)
             asyncio.run(self._main())
         finally:
+            self.notifier.stopping()
             api.close()
             if self._unit is not None:
                 self._unit.close()
@@ -176,6 +179,7 @@ class LineSupervisor:
                 if process is not None:
                     process.stop(self.options.stop_timeout_s)
                     process.close()
+            self.notifier.close()
         log.info("exit %d", self.exit_code)
         return self.exit_code
 
@@ -184,10 +188,14 @@ class LineSupervisor:
         self._stop = asyncio.Event()
         for signum in (signal.SIGTERM, signal.SIGINT):
             self._loop.add_signal_handler(signum, self._on_signal, signum)
+        watchdog = asyncio.create_task(self._ping_watchdog())
         try:
             await self._reach_all()
             if self.options.start and not self._stop.is_set():
                 await self.start_line()
+            # Ready once every cell answers (and the line was started when asked): `systemctl start`
+            # returns with the line up, as it does for one station.
+            self.notifier.ready(f"{self.config.name}: {self.line_state().name}")
             deadline = None if self.options.max_run_s is None else time.monotonic() + self.options.max_run_s
             while not self._stop.is_set():
                 await self._poll_once()
@@ -200,12 +208,22 @@ class LineSupervisor:
                     break
                 with contextlib.suppress(asyncio.TimeoutError):
                     await asyncio.wait_for(self._stop.wait(), self.options.poll_s)
+            self.notifier.stopping()   # as the stop begins: systemd's TimeoutStopSec covers the cells' Stop
             await self.stop_line("the supervisor is stopping")
         finally:
+            watchdog.cancel()
             for signum in (signal.SIGTERM, signal.SIGINT):
                 self._loop.remove_signal_handler(signum)
             for w in self.watches.values():
                 await w.link.close()
+
+    async def _ping_watchdog(self) -> None:
+        """systemd's watchdog from the supervisor's event loop: a loop that hangs stops the pings."""
+        if self.notifier.watchdog_s is None:
+            return
+        while True:
+            self.notifier.watchdog(time.monotonic())
+            await asyncio.sleep(min(1.0, self.notifier.watchdog_s / 2.0))
 
     def _on_signal(self, signum: int) -> None:
         log.info("line %s: %s: stopping every cell", self.config.name, signal.Signals(signum).name)
@@ -415,6 +433,7 @@ class LineSupervisor:
         if state != self._state:
             log.info("line %s: %s -> %s", self.config.name, self._state.name, state.name)
             self._state = state
+            self.notifier.status(f"{state.name} ({state.value})")
 
     def unit_tags(self) -> Any:
         from cell.lifecycle import UnitMode

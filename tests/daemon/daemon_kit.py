@@ -6,16 +6,19 @@ The daemon's stderr goes to a log file (no reader thread to leak); its URL is re
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
+import threading
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +27,31 @@ STATIONS = HERE / "stations"
 PLUGIN = HERE / "plugin"
 # The standard's table, written out by hand in the lifecycle tests (not generated from cell.lifecycle).
 _PACKML = HERE.parent / "lifecycle" / "test_packml.py"
+
+
+@contextlib.contextmanager
+def systemd_socket(path: Path) -> Iterator[list[str]]:
+    """A datagram socket standing in for systemd's $NOTIFY_SOCKET, read all along by a thread (the
+    kernel queues only a few datagrams: `net.unix.max_dgram_qlen`, 10 by default); yields every line heard."""
+    heard: list[str] = []
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(path))
+    sock.settimeout(0.2)
+    done = threading.Event()
+
+    def listen() -> None:
+        while not done.is_set():
+            with contextlib.suppress(TimeoutError):
+                heard.extend(sock.recv(4096).decode().split("\n"))
+
+    reader = threading.Thread(target=listen, name="systemd-socket", daemon=True)
+    reader.start()
+    try:
+        yield heard
+    finally:
+        done.set()
+        reader.join(5.0)
+        sock.close()
 
 
 def packml_standard() -> Any:

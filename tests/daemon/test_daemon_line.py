@@ -4,18 +4,14 @@ every part record accounted for; systemd hears it as it hears one station."""
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
-import socket
 import sqlite3
 import subprocess
 import sys
-import threading
-from collections.abc import Iterator
 from pathlib import Path
 
-from daemon_kit import DaemonProcess
+from daemon_kit import DaemonProcess, systemd_socket
 
 LINE = Path(__file__).resolve().parents[2] / "trees" / "line.toml"
 
@@ -28,43 +24,23 @@ def _open_records(data_dir: Path) -> list[tuple[str, str]]:
     return rows
 
 
-@contextlib.contextmanager
-def _systemd(path: Path) -> Iterator[list[str]]:
-    """A datagram socket standing in for systemd's $NOTIFY_SOCKET, read all along (its queue is short)."""
-    heard: list[str] = []
-    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-    sock.bind(str(path))
-    sock.settimeout(0.2)
-    done = threading.Event()
-
-    def listen() -> None:
-        while not done.is_set():
-            with contextlib.suppress(TimeoutError):
-                heard.extend(sock.recv(4096).decode().split("\n"))
-
-    reader = threading.Thread(target=listen, daemon=True)
-    reader.start()
-    try:
-        yield heard
-    finally:
-        done.set()
-        reader.join(5.0)
-        sock.close()
-
-
 def test_a_line_runs_under_the_daemon_and_hold_and_sigterm_reach_every_station(tmp_path: Path) -> None:
-    with _systemd(tmp_path / "notify.sock") as heard:
-        _run_the_line(tmp_path, heard)
+    with systemd_socket(tmp_path / "notify.sock") as heard:
+        pid = _run_the_line(tmp_path)
     # As systemd runs it (Type=notify, WatchdogSec): ready once it listens, the line's state, the pings,
     # and the way out.
     assert "READY=1" in heard and "STATUS=line: Stopped" in heard and "WATCHDOG=1" in heard
     assert "STATUS=Idle" in heard and "STATUS=Execute" in heard and "STATUS=Held" in heard
     assert heard.index("READY=1") < heard.index("STATUS=Idle") < heard.index("STOPPING=1")
+    assert f"MAINPID={pid}" in heard
 
 
-def _run_the_line(tmp_path: Path, heard: list[str]) -> None:
+def _run_the_line(tmp_path: Path) -> int:
+    """The line's run under the daemon; its pid."""
     daemon = DaemonProcess(LINE, tmp_path, env={"NOTIFY_SOCKET": str(tmp_path / "notify.sock"),
                                                 "WATCHDOG_USEC": "1000000"}).start()
+    assert daemon.proc is not None
+    pid = daemon.proc.pid
     try:
         status = daemon.status()
         assert status["line"] == "line" and status["state"] == "Stopped"
@@ -89,6 +65,7 @@ def _run_the_line(tmp_path: Path, heard: list[str]) -> None:
     log = daemon.log()
     assert "line: Held -> Stopped" in log and "exit 0" in log
     assert _open_records(tmp_path) == []    # an unfinished part is marked interrupted, never left in progress
+    return pid
 
 
 def test_a_line_daemon_refuses_db_as_cell_run_does(tmp_path: Path) -> None:

@@ -18,6 +18,12 @@ from cell.ports import free_loopback_port as free_port
 HERE = Path(__file__).resolve().parent
 STATIONS = HERE / "stations"
 PLUGIN = HERE.parent / "daemon" / "plugin"     # the daemon tests' part-record skills
+if str(HERE.parent / "daemon") not in sys.path:
+    sys.path.insert(0, str(HERE.parent / "daemon"))
+
+from daemon_kit import systemd_socket  # noqa: E402   (tests/daemon: a stand-in for systemd's socket)
+
+__all__ = ["STATIONS", "Supervisor", "cell_of", "executing", "free_port", "pid_alive", "systemd_socket"]
 
 
 def cell_of(status: dict[str, Any], name: str) -> dict[str, Any]:
@@ -46,8 +52,10 @@ def pid_alive(pid: int) -> bool:
 class Supervisor:
     """`cell line LINE --port P` in its own data directory; `stop()` sends SIGTERM and waits (bounded)."""
 
-    def __init__(self, line: Path, data_dir: Path, *args: str) -> None:
+    def __init__(self, line: Path, data_dir: Path, *args: str, env: dict[str, str] | None = None) -> None:
         self.line = line
+        self.extra_env = env or {}
+        self.heard: list[str] = []   # what a stand-in for systemd heard (daemon_kit.systemd_socket)
         self.data_dir = data_dir
         self.port = free_port()
         self.opcua = f"opc.tcp://127.0.0.1:{free_port()}"
@@ -62,7 +70,8 @@ class Supervisor:
     def start(self) -> Supervisor:
         self.data_dir.mkdir(parents=True, exist_ok=True)
         env = {**os.environ, "CELL_DATA_DIR": str(self.data_dir), "PYTHONUNBUFFERED": "1",
-               "PYTHONPATH": os.pathsep.join(p for p in (str(PLUGIN), os.environ.get("PYTHONPATH", "")) if p)}
+               "PYTHONPATH": os.pathsep.join(p for p in (str(PLUGIN), os.environ.get("PYTHONPATH", "")) if p),
+               **self.extra_env}
         cmd = [sys.executable, "-m", "cell", "line", str(self.line), "--sim", "--port", str(self.port),
                "--opcua", self.opcua, *self.args]
         with open(self.log_path, "ab") as log:

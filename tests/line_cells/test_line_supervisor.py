@@ -13,20 +13,38 @@ from pathlib import Path
 
 import pytest
 from asyncua import Client, ua
-from line_kit import STATIONS, Supervisor, cell_of, executing, pid_alive
+from line_kit import STATIONS, Supervisor, cell_of, executing, pid_alive, systemd_socket
 
 CUT_S = 30.0          # the issue's network cut
 
 
 @pytest.fixture(scope="module")
 def line(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Supervisor]:
-    sup = Supervisor(STATIONS / "two_cells.toml", tmp_path_factory.mktemp("line")).start()
-    try:
-        sup.until(lambda s: s["running"] and all(c["reachable"] and (c["tags"] or {}).get("state") == "Execute"
-                                                 for c in s["cells"].values()), "both cells in Execute", 240)
-        yield sup
-    finally:
-        sup.kill_all()
+    """The two-cell line as systemd runs it (Type=notify, WatchdogSec=2): `heard` is what systemd heard."""
+    data_dir = tmp_path_factory.mktemp("line")
+    with systemd_socket(data_dir / "notify.sock") as heard:
+        sup = Supervisor(STATIONS / "two_cells.toml", data_dir,
+                         env={"NOTIFY_SOCKET": str(data_dir / "notify.sock"), "WATCHDOG_USEC": "2000000"})
+        sup.heard = heard
+        sup.start()
+        try:
+            sup.until(lambda s: s["running"] and all(c["reachable"] and (c["tags"] or {}).get("state") == "Execute"
+                                                     for c in s["cells"].values()), "both cells in Execute", 240)
+            yield sup
+        finally:
+            sup.kill_all()
+
+
+def test_systemd_hears_the_supervisor_and_not_its_cells(line: Supervisor) -> None:
+    assert line.proc is not None
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not {"READY=1", "WATCHDOG=1", "STATUS=Execute (6)"} <= set(line.heard):
+        time.sleep(0.2)
+    assert {"READY=1", "WATCHDOG=1", "STATUS=Execute (6)"} <= set(line.heard), line.heard[-20:]
+    assert any(said.startswith("STATUS=two_cells: ") for said in line.heard)
+    # The supervisor is the unit's main process; its cells never speak for the unit.
+    assert [said for said in line.heard if said.startswith("MAINPID=")] == [f"MAINPID={line.proc.pid}"]
+    assert line.heard.count("READY=1") == 1
 
 
 def test_cells_run_as_their_own_processes_started_downstream_first(line: Supervisor) -> None:
@@ -153,6 +171,7 @@ def test_sigterm_stops_every_cell_and_leaves_no_process(line: Supervisor) -> Non
     pids = [cell_of(status, n)["pid"] for n in ("feed", "pack")]
     assert line.stop() == 0
     assert not any(pid_alive(p) for p in pids)
+    assert "STOPPING=1" in line.heard
     log = line.tail(60)
     assert "cell feed: exited 0" in log and "cell pack: exited 0" in log
     # feed (upstream) was stopped before pack
