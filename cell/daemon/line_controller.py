@@ -73,6 +73,9 @@ class LineController:
                 config.tree_path)), policy=read_alarm_policy(config), sim_hooks=sim_hooks, production=production,
                 log_name=key)
             persistence = StatePersistence(records[key])
+            # when the daemon was last alive, every few seconds: after a kill -9 the next start says when it
+            # died, not when its state last changed (as for one station: cell.daemon.runner)
+            station.tick_listeners.append(persistence.heartbeat)
             settings = read_daemon_settings(config)
             shutdown = ShutdownSequence(controller.requests, stop_timeout_s=settings.stop_timeout_s,
                                         abort_timeout_s=settings.abort_timeout_s, log_name=key)

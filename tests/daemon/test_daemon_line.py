@@ -4,12 +4,15 @@ every part record accounted for; systemd hears it as it hears one station."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sqlite3
 import subprocess
 import sys
+import time
 from pathlib import Path
+from typing import Any
 
 from daemon_kit import DaemonProcess, systemd_socket
 
@@ -76,3 +79,42 @@ def test_a_line_daemon_refuses_db_as_cell_run_does(tmp_path: Path) -> None:
     assert out.returncode == 1 and "Traceback" not in out.stderr
     assert "--db names one station's database; a line keeps one per station" in out.stderr
     assert not (tmp_path / "parts.sqlite").exists() and list(tmp_path.glob("*.sqlite")) == []
+
+
+def _daemon_lines(data_dir: Path) -> dict[str, dict[str, Any]]:
+    """Each station database's daemon line (cell.daemon.recovery.StatePersistence), by file name."""
+    lines: dict[str, dict[str, Any]] = {}
+    for db in sorted(data_dir.glob("*-sim.sqlite")):
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5.0) as conn:
+            row = conn.execute("SELECT state FROM station_state").fetchone()
+        if row:
+            lines[db.name] = dict(json.loads(row[0]))
+    return lines
+
+
+def test_a_killed_line_daemon_says_when_it_died_for_every_station(tmp_path: Path) -> None:
+    first = DaemonProcess(LINE, tmp_path).start()
+    try:
+        # Stopped from the start, no state change since: only a heartbeat moves each time of life on.
+        deadline = time.monotonic() + 60
+        lines = _daemon_lines(tmp_path)
+        while time.monotonic() < deadline and not (len(lines) == 3 and all(
+                float(one["wall"]) > float(one["state_since_wall"]) + 4 for one in lines.values())):
+            time.sleep(0.2)
+            lines = _daemon_lines(tmp_path)
+        assert len(lines) == 3 and all(float(one["wall"]) > float(one["state_since_wall"]) + 4
+                                       for one in lines.values()), lines
+        first.kill9()
+        killed = time.time()
+    finally:
+        first.stop()
+    again = DaemonProcess(LINE, tmp_path, log_name="again.log").start()
+    try:
+        unclean = {a["station"]: a for a in again.status()["alarms"] if a["code"] == "unclean_exit"}
+    finally:
+        again.stop()
+    assert set(unclean) == {"ur5", "scara", "amr"}
+    earliest = min(float(one["wall"]) for one in lines.values())
+    for alarm in unclean.values():
+        assert earliest <= alarm["data"]["last_alive_wall"] <= killed
+        assert "in state Stopped (since " in alarm["reason"] and "; last heard of at " in alarm["reason"]
