@@ -40,6 +40,7 @@ from cell.daemon.line_status import LineSnapshot, station_part
 from cell.daemon.requests import BadRequest, RequestQueue
 from cell.daemon.served import ServedDaemon
 from cell.daemon.settings import DaemonSettings
+from cell.daemon.station_parts import added_counts, alarm_json
 from cell.daemon.systemd import SystemdNotifier
 from cell.daemon.tick_loop import FixedRateLoop
 from cell.daemon.token import ENGINEER_TOKEN_FILE, default_token_path, load_or_create_token
@@ -391,17 +392,22 @@ class LineDaemon(ServedDaemon):
 
     # -- the Backend the HTTP API serves (HTTP threads; status and status_body: ServedDaemon) ------------
     def alarms(self) -> dict[str, Any]:
-        return {"active": self._alarms(active_only=True), "history": self._alarms(active_only=False)}
-
-    def _alarms(self, *, active_only: bool) -> list[dict[str, Any]]:
-        if self.controller is None:
-            return []
-        found = []
-        for one in self.controller.stations:
-            for alarm in one.station.alarms.all():
-                if alarm.active or not active_only:
-                    found.append({**alarm.to_json(), "station": one.key, "text": f"{one.key}: {alarm}"})
-        return found
+        """``GET /api/alarms`` in one station's shape (`cell.daemon.runner.Daemon.alarms`), over every
+        station: each alarm names its station; the counts are the stations' together, the shelf's keys
+        ``STATION:SOURCE/CODE``."""
+        controller = self.controller
+        if controller is None:
+            return {"active": [], "history": []}
+        history: list[dict[str, Any]] = []
+        shelf: dict[str, str] = {}
+        counts: list[dict[str, Any]] = []
+        for one in controller.stations:
+            log_ = one.station.alarms
+            history += [alarm_json(one.controller, a, one.key) for a in log_.all()]
+            shelf.update({f"{one.key}:{key}": reason for key, reason in log_.shelf().items()})
+            counts.append(log_.counts(self.wall_origin))
+        return {"active": [a for a in history if a["active"] and a["caused_by"] is None], "history": history,
+                "wall_origin": self.wall_origin, "counts": added_counts(counts), "shelf": shelf}
 
     def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]:
         if self._names_the_line(args.get("station")):

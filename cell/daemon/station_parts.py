@@ -8,6 +8,7 @@ alarm naming its station (`key`).
 
 from __future__ import annotations
 
+from collections import Counter
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -29,6 +30,17 @@ def alarm_json(controller: StationController, alarm: Alarm, key: str | None = No
         entry["consequences"] = [{**c.to_json(), "text": str(c)}
                                  for c in controller.station.alarms.consequences(alarm.id)]
     return entry
+
+
+def added_counts(counts: list[dict[str, Any]]) -> dict[str, Any]:
+    """Several stations' alarm counts (`AlarmLog.counts`) as one: a line's."""
+    per_code: Counter[str] = Counter()
+    per_hour: Counter[str] = Counter()
+    for one in counts:
+        per_code.update(one["per_code"])
+        per_hour.update(one["per_hour"])
+    return {"total": sum(one["total"] for one in counts), "per_code": dict(per_code),
+            "per_hour": dict(sorted(per_hour.items()))}
 
 
 def history_entry(alarm: Alarm) -> dict[str, Any]:

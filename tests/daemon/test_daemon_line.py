@@ -111,8 +111,15 @@ def test_a_killed_line_daemon_says_when_it_died_for_every_station(tmp_path: Path
     again = DaemonProcess(LINE, tmp_path, log_name="again.log").start()
     try:
         unclean = {a["station"]: a for a in again.status()["alarms"] if a["code"] == "unclean_exit"}
+        # GET /api/alarms in one station's shape, over the stations: each alarm names its station
+        alarms = again.get("/api/alarms")
     finally:
         again.stop()
+    assert set(alarms) == {"active", "history", "wall_origin", "counts", "shelf"}
+    listed = {a["station"] for a in alarms["active"] if a["code"] == "unclean_exit"}
+    assert listed == {"ur5", "scara", "amr"}
+    assert all("cause_present" in a and "consequences" in a and a["caused_by"] is None for a in alarms["active"])
+    assert alarms["counts"]["per_code"].get("unclean_exit") == 3 and alarms["counts"]["total"] >= 3
     assert set(unclean) == {"ur5", "scara", "amr"}
     earliest = min(float(one["wall"]) for one in lines.values())
     for alarm in unclean.values():
