@@ -89,7 +89,6 @@ class LineDaemon(ServedDaemon):
         self.snapshot: LineSnapshot | None = None
         self.failing_ticks: FailingTicks | None = None
         self.notifier = SystemdNotifier()   # as for one station: a cell of a line runs under systemd too
-        self._status_said: str | None = None
 
     def run(self) -> int:
         from cell.clock import WallClock
@@ -136,6 +135,9 @@ class LineDaemon(ServedDaemon):
             self.wall_origin = time.time() - clock.now()
             self.controller = LineController(line.stations, session.records, self._on_state, clock.now,
                                              sim_hooks=opts.sim, wall_origin=self.wall_origin)
+            if self.notifier.enabled:   # systemd's STATUS=: the line's state, or each station's while they differ
+                for one in self.controller.stations:
+                    one.controller.lifecycle.subscribe(self._tell_systemd)
             # A tick that raises is reported and the line ticks on, as one station does (cell.daemon.failing_ticks).
             self.failing_ticks = FailingTicks(self.controller.stations[0].controller._report_unexpected)
             self.output = config.output if config.output in line.stations else list(line.stations)[-1]
@@ -155,8 +157,7 @@ class LineDaemon(ServedDaemon):
             log.info("token file %s%s", token_path, " (new)" if created else "")
             log.info("listening on %s", self.url)
             self._autostart = "reset" if self.settings.autostart else None
-            self._status_said = self.controller.state_name()
-            self.notifier.ready(f"{config.name}: {self._status_said}")
+            self.notifier.ready(f"{config.name}: {self.controller.state_name()}")
             self.loop.run(self._tick)
         finally:
             self.notifier.stopping()
@@ -192,11 +193,6 @@ class LineDaemon(ServedDaemon):
             return
         self._last_tick = now = time.monotonic()
         self.notifier.watchdog(now)
-        if self.notifier.enabled:   # the line's state, or each station's while they differ
-            said = controller.state_name()
-            if said != self._status_said:
-                self._status_said = said
-                self.notifier.status(str(said))
         if self.plant is not None:
             failing.guarded("the plant interfaces", self.plant.after_tick)
         if self._autostart is not None:
@@ -345,6 +341,10 @@ class LineDaemon(ServedDaemon):
 
     def _on_state(self, change: StateChange) -> None:
         log.info("line: %s -> %s", change.old.name, change.new.name)
+
+    def _tell_systemd(self, change: StateChange) -> None:
+        if self.controller is not None:
+            self.notifier.status(str(self.controller.state_name()))
 
     # -- signals: every station's shutdown sequence hears them ---------------------------------------
     def _install_signals(self) -> None:

@@ -170,7 +170,6 @@ class LineSupervisor:
                      len(self.watches), ", ".join(self.watches), self.url, self.opcua_endpoint)
             asyncio.run(self._main())
         finally:
-            self.notifier.stopping()
             api.close()
             if self._unit is not None:
                 self._unit.close()

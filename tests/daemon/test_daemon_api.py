@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import stat
 import subprocess
 import sys
@@ -122,12 +121,11 @@ def test_cell_ctl_commands_refusals_and_status(gated: DaemonProcess, capsys: pyt
 
 
 def test_systemd_hears_ready_status_and_the_watchdog(gated: DaemonProcess,
-                                                     notify_socket: tuple[socket.socket, Path]) -> None:
-    sock, _ = notify_socket
-    seen: list[str] = []
+                                                     notify_socket: tuple[list[str], Path]) -> None:
+    seen, _ = notify_socket
     deadline = time.monotonic() + 10.0
     while time.monotonic() < deadline and not ({"READY=1", "WATCHDOG=1"} <= set(seen)):
-        seen.extend(sock.recv(4096).decode().split("\n"))
+        time.sleep(0.05)
     assert "READY=1" in seen and "WATCHDOG=1" in seen
     assert any(line.startswith("STATUS=gated") for line in seen)
     assert f"MAINPID={gated.proc.pid if gated.proc else 0}" in seen
