@@ -40,7 +40,7 @@ from cell.daemon.line_status import LineSnapshot, station_part
 from cell.daemon.requests import BadRequest, RequestQueue
 from cell.daemon.served import ServedDaemon
 from cell.daemon.settings import DaemonSettings
-from cell.daemon.station_parts import added_counts, alarm_json
+from cell.daemon.station_parts import alarms_body
 from cell.daemon.systemd import SystemdNotifier
 from cell.daemon.tick_loop import FixedRateLoop
 from cell.daemon.token import ENGINEER_TOKEN_FILE, default_token_path, load_or_create_token
@@ -392,22 +392,11 @@ class LineDaemon(ServedDaemon):
 
     # -- the Backend the HTTP API serves (HTTP threads; status and status_body: ServedDaemon) ------------
     def alarms(self) -> dict[str, Any]:
-        """``GET /api/alarms`` in one station's shape (`cell.daemon.runner.Daemon.alarms`), over every
-        station: each alarm names its station; the counts are the stations' together, the shelf's keys
-        ``STATION:SOURCE/CODE``."""
+        """``GET /api/alarms`` in one station's shape over every station (`station_parts.alarms_body`)."""
         controller = self.controller
         if controller is None:
             return {"active": [], "history": []}
-        history: list[dict[str, Any]] = []
-        shelf: dict[str, str] = {}
-        counts: list[dict[str, Any]] = []
-        for one in controller.stations:
-            log_ = one.station.alarms
-            history += [alarm_json(one.controller, a, one.key) for a in log_.all()]
-            shelf.update({f"{one.key}:{key}": reason for key, reason in log_.shelf().items()})
-            counts.append(log_.counts(self.wall_origin))
-        return {"active": [a for a in history if a["active"] and a["caused_by"] is None], "history": history,
-                "wall_origin": self.wall_origin, "counts": added_counts(counts), "shelf": shelf}
+        return alarms_body([(one.key, one.controller) for one in controller.stations], self.wall_origin)
 
     def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]:
         if self._names_the_line(args.get("station")):

@@ -37,7 +37,7 @@ from cell.daemon.served import ServedDaemon
 from cell.daemon.settings import DaemonSettings, read_daemon_settings
 from cell.daemon.shutdown import ShutdownSequence
 from cell.daemon.signal_names import read_signal_names
-from cell.daemon.station_parts import alarm_json, station_parts
+from cell.daemon.station_parts import alarms_body, station_parts
 from cell.daemon.systemd import SystemdNotifier
 from cell.daemon.tick_loop import FixedRateLoop
 from cell.daemon.token import ENGINEER_TOKEN_FILE, default_token_path, load_or_create_token
@@ -359,15 +359,7 @@ class Daemon(ServedDaemon):
         controller = self.controller
         if controller is None:
             return {"active": [], "history": []}
-        every = controller.station.alarms.all()
-        return {"active": [self._alarm_json(a) for a in every if a.active and a.caused_by is None],
-                "history": [self._alarm_json(a) for a in every], "wall_origin": self.wall_origin,
-                "counts": controller.station.alarms.counts(self.wall_origin),
-                "shelf": controller.station.alarms.shelf()}
-
-    def _alarm_json(self, alarm: Any) -> dict[str, Any]:
-        assert self.controller is not None
-        return alarm_json(self.controller, alarm)
+        return alarms_body([(None, controller)], self.wall_origin)
 
     def ask(self, kind: str, origin: str, **args: Any) -> dict[str, Any]:
         assert self.controller is not None

@@ -32,8 +32,25 @@ def alarm_json(controller: StationController, alarm: Alarm, key: str | None = No
     return entry
 
 
-def added_counts(counts: list[dict[str, Any]]) -> dict[str, Any]:
-    """Several stations' alarm counts (`AlarmLog.counts`) as one: a line's."""
+def alarms_body(stations: list[tuple[str | None, StationController]], wall_origin: float) -> dict[str, Any]:
+    """``GET /api/alarms``: the active root alarms, the history, the counts and the shelf of one station
+    (key None) or of a line's stations together, where each alarm names its station and the shelf's
+    keys are ``STATION:SOURCE/CODE``."""
+    history: list[dict[str, Any]] = []
+    shelf: dict[str, str] = {}
+    counts: list[dict[str, Any]] = []
+    for key, controller in stations:
+        log = controller.station.alarms
+        history += [alarm_json(controller, alarm, key) for alarm in log.all()]
+        prefix = "" if key is None else f"{key}:"
+        shelf.update({prefix + what: reason for what, reason in log.shelf().items()})
+        counts.append(log.counts(wall_origin))
+    return {"active": [a for a in history if a["active"] and a["caused_by"] is None], "history": history,
+            "wall_origin": wall_origin, "counts": _added_counts(counts), "shelf": shelf}
+
+
+def _added_counts(counts: list[dict[str, Any]]) -> dict[str, Any]:
+    """Several stations' alarm counts (`AlarmLog.counts`) as one."""
     per_code: Counter[str] = Counter()
     per_hour: Counter[str] = Counter()
     for one in counts:
